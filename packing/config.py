@@ -14,8 +14,15 @@ Layout (all lengths in µm; see ``docs/packing.md`` for every key, unit and defa
                  sigma_max: 0.02, k: 1.0, mass: area, mobile: true, require_contact: true}
       engine: {max_steps: 50000, ...}          # defaults of every stage (EngineParams)
       neighbour: {skin: null, grid: hierarchical}
+      checkpoint_every: 5000                   # steps between checkpoints (0: stage ends only)
       protocol:                                # ordered stages; one default stage if absent
         - {name: pack, max_steps: 20000, sigma_max: {grains: 0.05}}
+        - {name: clog, insert: {fines: {count: 4000}}, freeze: [grains],
+           gravity: [0, 0, -0.01], gravity_types: [fines], until: settled,
+           compaction: {mode: radii, target_solid_fraction: 0.6, rate: 1.0e-4}}
+
+A type named in some stage's ``insert`` is absent before that stage and placed into the pore
+space at its start.
 
 Every error is a :class:`pipeline_common.ConfigError` naming the dotted key (prefixed with
 ``packing.``), the value and what is allowed; unknown keys are errors.
@@ -37,7 +44,8 @@ from ._kernels import FORCE_LAWS
 
 #: Mass rules: exponent p of m = (r / 1 µm)^p.
 MASS_RULES = {"constant": 0, "linear": 1, "area": 2, "volume": 3}
-UNTIL = ("converged", "max_steps")
+UNTIL = ("converged", "max_steps", "settled")
+COMPACTION_MODES = ("radii", "box")
 GRIDS = ("hierarchical", "single")
 AXES = ("x", "y", "z")
 
@@ -163,9 +171,11 @@ class EngineParams:
     ----------
     max_steps : int
         Step limit of a stage.
-    until : {"converged", "max_steps"}
+    until : {"converged", "max_steps", "settled"}
         ``converged``: stop at convergence, at the step limit or on stagnation;
-        ``max_steps``: always run ``max_steps`` steps.
+        ``max_steps``: always run ``max_steps`` steps; ``settled``: stop when the moving
+        spheres have come to rest (see ``settle_speed``) or at the step limit (for stages
+        with gravity, where a bed compressed by its weight need not meet the window).
     dt : float or None
         Time step; ``None`` derives ``0.1·sqrt(m_min / k_max)`` (stable for ~12 contacts).
     damping : float or None
@@ -205,6 +215,9 @@ class EngineParams:
         (σ_max + contact_tolerance)·ℓ, so it comes to rest strictly inside the window.
     history_every : int
         Record diagnostics every this many steps.
+    settle_speed : float
+        ``until: settled`` ends the stage once the mass-weighted RMS displacement per step of
+        the moving spheres is below this fraction of the displacement cap.
     """
 
     max_steps: int = 100_000
@@ -224,6 +237,7 @@ class EngineParams:
     contact_tolerance: float = 0.0
     window_push: float = 0.2
     history_every: int = 10
+    settle_speed: float = 1e-3
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -259,12 +273,74 @@ def _engine_from_mapping(prefix, mapping, base: EngineParams, extra_keys=()):
         window_push=_number(f"{prefix}.window_push", p.window_push, minimum=0, maximum=1),
         history_every=_number(f"{prefix}.history_every", p.history_every, minimum=1,
                               integer=True),
+        settle_speed=_number(f"{prefix}.settle_speed", p.settle_speed, minimum=0,
+                             strict_min=True, maximum=1),
     )
 
 
 @dataclass(frozen=True)
+class InsertConfig:
+    """Spheres of one type placed into the pore space at the start of a stage.
+
+    Attributes
+    ----------
+    type : int
+        Type index (into ``PackingConfig.types``).
+    count : int
+        Number of spheres inserted (resolved: a batch without a count takes what the type's
+        other batches leave).
+    tolerance : float or None
+        Largest overlap σ (over the smaller diameter) accepted at placement with a sphere or
+        wall already there; ``None`` means the type's σ_max in this stage.
+    attempts : int
+        Rounds of random placement: each round draws new positions for the spheres not yet
+        placed and keeps those that fit; a :class:`pipeline_common.ConfigError` after this
+        many rounds if some are left.
+    """
+
+    type: int
+    count: int
+    tolerance: float | None = None
+    attempts: int = 200
+
+    def to_dict(self) -> dict:
+        return {"count": self.count, "tolerance": self.tolerance, "attempts": self.attempts}
+
+
+@dataclass(frozen=True)
+class CompactionConfig:
+    """Compaction toward a target solid fraction at the start of a stage, then relaxation.
+
+    Attributes
+    ----------
+    mode : {"radii", "box"}
+        ``radii``: every radius grows by one uniform factor; ``box``: the box shrinks
+        affinely (positions scaled with it) along ``axes``.
+    target_solid_fraction : float
+        Nominal solid fraction Σ V_i / V_box (overlaps counted twice) to reach.
+    rate : float
+        Relative change per step of the radii (``radii``) or of the box edges (``box``).
+    axes : tuple of bool
+        Axes the box shrinks along (``box`` mode); x, y, z.
+    """
+
+    mode: str
+    target_solid_fraction: float
+    rate: float = 1e-4
+    axes: tuple = (True, True, True)
+
+    def to_dict(self) -> dict:
+        return {"mode": self.mode, "target_solid_fraction": self.target_solid_fraction,
+                "rate": self.rate, "axes": [a for a, on in zip(AXES, self.axes) if on]}
+
+
+_STAGE_KEYS = ("name", "sigma_max", "k", "gravity", "gravity_types", "mobile", "freeze",
+               "insert", "compaction")
+
+
+@dataclass(frozen=True)
 class StageConfig:
-    """One protocol stage: engine parameters and per-type σ_max and k, fully resolved.
+    """One protocol stage, fully resolved.
 
     Attributes
     ----------
@@ -274,17 +350,37 @@ class StageConfig:
         The packing-wide ``engine`` defaults with this stage's overrides applied.
     sigma_max, k : tuple of float
         Per type (in the order of ``PackingConfig.types``).
+    mobile : tuple of bool
+        Per type: whether the integrator moves its spheres in this stage.
+    gravity : tuple of float
+        Acceleration vector (µm per time unit²) on the types in ``gravity_types``.
+    gravity_types : tuple of bool
+        Per type: whether it feels gravity.
+    insert : tuple of InsertConfig
+        Spheres placed into the pore space at the stage start.
+    compaction : CompactionConfig or None
+        Growth of the radii or shrink of the box toward a target solid fraction.
     """
 
     name: str
     params: EngineParams
     sigma_max: tuple
     k: tuple
+    mobile: tuple = ()
+    gravity: tuple = (0.0, 0.0, 0.0)
+    gravity_types: tuple = ()
+    insert: tuple = ()
+    compaction: CompactionConfig | None = None
 
     def to_dict(self, type_names) -> dict:
         out = {"name": self.name, **self.params.to_dict()}
         out["sigma_max"] = dict(zip(type_names, self.sigma_max))
         out["k"] = dict(zip(type_names, self.k))
+        out["mobile"] = dict(zip(type_names, self.mobile))
+        out["gravity"] = list(self.gravity)
+        out["gravity_types"] = [n for n, on in zip(type_names, self.gravity_types) if on]
+        out["insert"] = {type_names[b.type]: b.to_dict() for b in self.insert}
+        out["compaction"] = None if self.compaction is None else self.compaction.to_dict()
         return out
 
 
@@ -298,19 +394,155 @@ def _per_type(prefix, mapping, types, attribute, **limits):
     return tuple(values.values())
 
 
-def _stage_from_mapping(index, mapping, engine, types):
+def _type_names_list(key, value, names, default):
+    """A list of type names as per-type booleans (``default`` if ``value`` is None)."""
+    if value is None:
+        return default
+    if not isinstance(value, (list, tuple)) or any(v not in names for v in value):
+        raise ConfigError(key, value, f"a list of type names from {list(names)}")
+    return tuple(name in value for name in names)
+
+
+def _axes_list(key, value):
+    if not isinstance(value, (list, tuple)) or not value or any(v not in AXES for v in value):
+        raise ConfigError(key, value, "a non-empty list of axis names from ['x', 'y', 'z']")
+    return tuple(axis in value for axis in AXES)
+
+
+def _mobile(prefix, mapping, types):
+    mobile = {t.name: t.mobile for t in types}
+    given = mapping.get("mobile")
+    if given is not None:
+        _check_keys(f"{prefix}.mobile", given, mobile)
+        for name, value in given.items():
+            mobile[name] = _bool(f"{prefix}.mobile.{name}", value)
+    frozen = _type_names_list(f"{prefix}.freeze", mapping.get("freeze"), list(mobile),
+                              (False,) * len(types))
+    for (name, value), freeze in zip(list(mobile.items()), frozen):
+        if freeze and given is not None and given.get(name) is True:
+            raise ConfigError(f"{prefix}.freeze", mapping["freeze"],
+                              f"types not set mobile: true in {prefix}.mobile ({name} is)")
+        mobile[name] = value and not freeze
+    return tuple(mobile.values())
+
+
+def _gravity(prefix, value, walls):
+    if value is None:
+        return (0.0, 0.0, 0.0)
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise ConfigError(f"{prefix}.gravity", value,
+                          "three accelerations (x, y, z) in µm per time unit²")
+    gravity = tuple(_number(f"{prefix}.gravity[{a}]", v) for a, v in enumerate(value))
+    for axis, (g, wall) in enumerate(zip(gravity, walls)):
+        if g != 0 and not wall:
+            raise ConfigError(f"{prefix}.gravity[{axis}]", g,
+                              f"0 on a periodic axis (spheres would fall forever); put walls "
+                              f"on axis {AXES[axis]} (packing.walls) to sediment along it")
+    return gravity
+
+
+def _inserts(prefix, value, types):
+    """Insert batches of a stage as ``{type name: mapping}`` (counts not yet resolved)."""
+    names = [t.name for t in types]
+    if value is None:
+        return {}
+    if isinstance(value, (list, tuple)):
+        if any(v not in names for v in value):
+            raise ConfigError(f"{prefix}.insert", value,
+                              f"a list of type names from {names} or a mapping type -> "
+                              "{count, tolerance, attempts}")
+        value = {v: {} for v in value}
+    _check_keys(f"{prefix}.insert", value, names)
+    batches = {}
+    for name, spec in value.items():
+        key = f"{prefix}.insert.{name}"
+        spec = {} if spec is None else spec
+        _check_keys(key, spec, ("count", "tolerance", "attempts"))
+        batches[name] = {
+            "count": _number(f"{key}.count", spec.get("count"), minimum=0, integer=True,
+                             optional=True),
+            "tolerance": _number(f"{key}.tolerance", spec.get("tolerance"), minimum=0,
+                                 maximum=0.999, optional=True),
+            "attempts": _number(f"{key}.attempts", spec.get("attempts", 200), minimum=1,
+                                integer=True),
+        }
+    return batches
+
+
+def _resolve_insert_counts(batches_per_stage, types, counts):
+    """Per stage, the InsertConfig tuple: a batch without a count takes the rest of its type."""
+    resolved = [[] for _ in batches_per_stage]
+    for t_index, t in enumerate(types):
+        stages = [i for i, batches in enumerate(batches_per_stage) if t.name in batches]
+        if not stages:
+            continue
+        given = [batches_per_stage[i][t.name]["count"] for i in stages]
+        open_batches = [i for i, c in zip(stages, given) if c is None]
+        fixed = sum(c for c in given if c is not None)
+
+        def key_of(stage_index, name=t.name):
+            return f"packing.protocol[{stage_index}].insert.{name}.count"
+
+        if len(open_batches) > 1:
+            raise ConfigError(key_of(open_batches[1]), None,
+                              f"a count: only one insert batch of {t.name} may take the rest")
+        rest = int(counts[t_index]) - fixed
+        if rest < 0 or (rest > 0 and not open_batches):
+            last = stages[-1]
+            raise ConfigError(key_of(last), batches_per_stage[last][t.name]["count"],
+                              f"counts of the {t.name} insert batches summing to the type's "
+                              f"{int(counts[t_index])} spheres (they sum to {fixed})")
+        for i in stages:
+            spec = batches_per_stage[i][t.name]
+            count = spec["count"] if spec["count"] is not None else rest
+            resolved[i].append(InsertConfig(type=t_index, count=count,
+                                            tolerance=spec["tolerance"],
+                                            attempts=spec["attempts"]))
+    return [tuple(r) for r in resolved]
+
+
+def _compaction(prefix, value):
+    if value is None:
+        return None
+    key = f"{prefix}.compaction"
+    _check_keys(key, value, ("mode", "target_solid_fraction", "rate", "axes"))
+    if "target_solid_fraction" not in value:
+        raise ConfigError(f"{key}.target_solid_fraction", None,
+                          "a nominal solid fraction in (0, 1] (required)")
+    mode = _choice(f"{key}.mode", value.get("mode", "radii"), COMPACTION_MODES)
+    axes = value.get("axes")
+    if axes is not None and mode != "box":
+        raise ConfigError(f"{key}.axes", axes, "only with mode: box")
+    return CompactionConfig(
+        mode=mode,
+        target_solid_fraction=_number(f"{key}.target_solid_fraction",
+                                      value["target_solid_fraction"], minimum=0,
+                                      strict_min=True, maximum=1),
+        rate=_number(f"{key}.rate", value.get("rate", 1e-4), minimum=0, strict_min=True,
+                     maximum=0.01),
+        axes=_axes_list(f"{key}.axes", axes) if axes is not None else (True, True, True))
+
+
+def _stage_from_mapping(index, mapping, engine, types, walls):
+    """A stage without its insert batches (resolved later, across stages)."""
     prefix = f"packing.protocol[{index}]"
     _check_keys(prefix, mapping, (*[f.name for f in dataclasses.fields(EngineParams)],
-                                  "name", "sigma_max", "k"))
+                                  *_STAGE_KEYS))
     name = mapping.get("name", f"stage{index}")
     if not isinstance(name, str) or not name or "/" in name:
         raise ConfigError(f"{prefix}.name", name, "a non-empty string without '/'")
+    names = [t.name for t in types]
     return StageConfig(
         name=name,
-        params=_engine_from_mapping(prefix, mapping, engine, ("name", "sigma_max", "k")),
+        params=_engine_from_mapping(prefix, mapping, engine, _STAGE_KEYS),
         sigma_max=_per_type(f"{prefix}.sigma_max", mapping.get("sigma_max"), types, "sigma_max",
                             minimum=0, maximum=0.999),
         k=_per_type(f"{prefix}.k", mapping.get("k"), types, "k", minimum=0, strict_min=True),
+        mobile=_mobile(prefix, mapping, types),
+        gravity=_gravity(prefix, mapping.get("gravity"), walls),
+        gravity_types=_type_names_list(f"{prefix}.gravity_types", mapping.get("gravity_types"),
+                                       names, (True,) * len(types)),
+        compaction=_compaction(prefix, mapping.get("compaction")),
     )
 
 
@@ -357,9 +589,10 @@ class PackingConfig:
     engine: EngineParams = field(default_factory=EngineParams)
     neighbour: NeighbourConfig = field(default_factory=NeighbourConfig)
     protocol: tuple = ()
+    checkpoint_every: int = 5000
 
     KEYS = ("box", "walls", "seed", "alpha", "n", "number_density", "solid_fraction", "types",
-            "engine", "neighbour", "protocol")
+            "engine", "neighbour", "protocol", "checkpoint_every")
 
     @property
     def periodic(self) -> np.ndarray:
@@ -461,25 +694,35 @@ class PackingConfig:
             level_ratio=_number("packing.neighbour.level_ratio",
                                 neighbour_map.get("level_ratio", 2.0), minimum=1.2, maximum=8),
         )
+        checkpoint_every = _number("packing.checkpoint_every",
+                                   mapping.get("checkpoint_every", cls.checkpoint_every),
+                                   minimum=0, integer=True)
         protocol_list = mapping.get("protocol") or [{"name": "main"}]
         if not isinstance(protocol_list, list):
             raise ConfigError("packing.protocol", protocol_list, "a list of stage mappings")
-        protocol = tuple(_stage_from_mapping(i, s, engine, types)
-                         for i, s in enumerate(protocol_list))
+        protocol = [_stage_from_mapping(i, s, engine, types, walls)
+                    for i, s in enumerate(protocol_list)]
         names = [s.name for s in protocol]
         for i, name in enumerate(names):
             if name in names[:i]:
                 raise ConfigError(f"packing.protocol[{i}].name", name, "a unique stage name")
-        return cls(box=box, types=types, walls=walls, seed=seed, alpha=alpha, n=n,
-                   number_density=density, solid_fraction=solid, engine=engine,
-                   neighbour=neighbour, protocol=protocol)
+        cfg = cls(box=box, types=types, walls=walls, seed=seed, alpha=alpha, n=n,
+                  number_density=density, solid_fraction=solid, engine=engine,
+                  neighbour=neighbour, checkpoint_every=checkpoint_every)
+        batches = [_inserts(f"packing.protocol[{i}]", s.get("insert"), types)
+                   for i, s in enumerate(protocol_list)]
+        inserts = _resolve_insert_counts(batches, types, cfg.counts())
+        protocol = tuple(dataclasses.replace(stage, insert=insert)
+                         for stage, insert in zip(protocol, inserts))
+        return dataclasses.replace(cfg, protocol=protocol)
 
     def to_dict(self) -> dict:
         """The resolved config as a plain mapping (JSON/YAML-serialisable)."""
         out = {"box": list(self.box), "walls": list(self.walls), "seed": self.seed,
                "types": {t.name: t.to_dict() for t in self.types},
                "engine": self.engine.to_dict(), "neighbour": self.neighbour.to_dict(),
-               "protocol": [s.to_dict(self.type_names) for s in self.protocol]}
+               "protocol": [s.to_dict(self.type_names) for s in self.protocol],
+               "checkpoint_every": self.checkpoint_every}
         for key in ("alpha", "n", "number_density", "solid_fraction"):
             if getattr(self, key) is not None:
                 out[key] = getattr(self, key)

@@ -47,6 +47,27 @@ def test_stage_overrides():
     assert b.params.max_steps == 7 and b.sigma_max == (0.05, 0.01)
 
 
+def test_protocol_keys_resolve_per_type():
+    cfg = PackingConfig.from_mapping(with_changes(walls=["z"], protocol=[
+        {"name": "frame", "until": "settled", "gravity": [0, 0, -0.5],
+         "gravity_types": ["grains"]},
+        {"name": "clog", "insert": {"fines": {"count": 60, "tolerance": 0.1}},
+         "freeze": ["grains"]},
+        {"name": "more", "insert": ["fines"],
+         "compaction": {"mode": "box", "target_solid_fraction": 0.4, "axes": ["z"]}}]))
+    frame, clog, more = cfg.protocol
+    assert frame.gravity == (0.0, 0.0, -0.5) and frame.gravity_types == (True, False)
+    assert frame.params.until == "settled" and frame.insert == () and frame.mobile == (True,
+                                                                                       True)
+    assert clog.mobile == (False, True) and clog.gravity_types == (True, True)
+    assert [(b.type, b.count, b.tolerance) for b in clog.insert] == [(1, 60, 0.1)]
+    assert [(b.type, b.count, b.tolerance) for b in more.insert] == [(1, 40, None)]
+    assert more.compaction.axes == (False, False, True) and more.compaction.rate == 1e-4
+    assert more.mobile == (True, True)  # freezing is per stage
+    again = PackingConfig.from_mapping(json.loads(json.dumps(cfg.to_dict())))
+    assert again == cfg
+
+
 def test_walls_by_axis_name():
     assert PackingConfig.from_mapping(with_changes(walls=["z"])).walls == (False, False, True)
 
@@ -74,7 +95,36 @@ def test_walls_by_axis_name():
     ({"protocol": [{"name": "a"}, {"name": "a"}]}, "packing.protocol[1].name", "unique"),
     ({"protocol": [{"sigma_max": {"sand": 0.1}}]}, "packing.protocol[0].sigma_max.sand",
      "allowed keys"),
-    ({"protocol": [{"gravity": [0, 0, -1]}]}, "packing.protocol[0].gravity", "allowed keys"),
+    ({"protocol": [{"colour": 1}]}, "packing.protocol[0].colour", "allowed keys"),
+    ({"protocol": [{"gravity": [0, 0, -1]}]}, "packing.protocol[0].gravity[2]", "periodic"),
+    ({"walls": ["z"], "protocol": [{"gravity": [0, -1]}]}, "packing.protocol[0].gravity",
+     "three accelerations"),
+    ({"protocol": [{"gravity_types": ["sand"]}]}, "packing.protocol[0].gravity_types",
+     "type names"),
+    ({"protocol": [{"mobile": {"grains": 0}}]}, "packing.protocol[0].mobile.grains",
+     "true or false"),
+    ({"protocol": [{"freeze": ["grains"], "mobile": {"grains": True}}]},
+     "packing.protocol[0].freeze", "mobile: true"),
+    ({"protocol": [{"insert": ["sand"]}]}, "packing.protocol[0].insert", "type names"),
+    ({"protocol": [{"insert": {"fines": {"count": 101}}}]},
+     "packing.protocol[0].insert.fines.count", "summing to the type's 100"),
+    ({"protocol": [{"name": "a", "insert": {"fines": {"count": 10}}}, {"name": "b"}]},
+     "packing.protocol[0].insert.fines.count", "summing to the type's 100"),
+    ({"protocol": [{"name": "a", "insert": ["fines"]}, {"name": "b", "insert": ["fines"]}]},
+     "packing.protocol[1].insert.fines.count", "only one insert batch"),
+    ({"protocol": [{"insert": {"fines": {"attempts": 0}}}]},
+     "packing.protocol[0].insert.fines.attempts", ">= 1"),
+    ({"protocol": [{"compaction": {"mode": "radii"}}]},
+     "packing.protocol[0].compaction.target_solid_fraction", "required"),
+    ({"protocol": [{"compaction": {"mode": "squeeze", "target_solid_fraction": 0.5}}]},
+     "packing.protocol[0].compaction.mode", "one of"),
+    ({"protocol": [{"compaction": {"target_solid_fraction": 1.5}}]},
+     "packing.protocol[0].compaction.target_solid_fraction", "<= 1"),
+    ({"protocol": [{"compaction": {"target_solid_fraction": 0.5, "axes": ["z"]}}]},
+     "packing.protocol[0].compaction.axes", "mode: box"),
+    ({"protocol": [{"until": "settled", "settle_speed": 0}]},
+     "packing.protocol[0].settle_speed", "> 0"),
+    ({"checkpoint_every": -5}, "packing.checkpoint_every", ">= 0"),
 ])
 def test_bad_config_names_key_value_and_allowed(changes, key, words):
     with pytest.raises(ConfigError) as err:
