@@ -1,0 +1,585 @@
+"""MPI domain decomposition of the packing: the distributed building blocks (issue 4).
+
+Every rank *owns* the spheres whose centres lie in its sub-box and holds, after them, *ghost*
+copies of the other ranks' spheres that can interact with its own. The serial kernels then
+run unchanged on the local arrays (owned first, ghosts after): ghosts keep their wrapped
+coordinates in [0, box), so the kernels' minimum-image convention supplies the periodic
+shift and a sphere is never duplicated on one rank.
+
+The pieces, in the order a step loop uses them:
+
+- :func:`balance` — recursive coordinate bisection (RCB) weighted by *work* (Verlet pairs
+  per sphere + 1), computed collectively from weighted histograms; the cuts depend only on
+  the global set of spheres and weights, not on which rank holds which sphere.
+- :func:`migrate` — moves every per-sphere array to the sphere's owner (buffer-based
+  ``Alltoallv``), in a canonical order (by ``ids``) so that results do not depend on where a
+  sphere came from.
+- :func:`select_ghosts` — the halo, sized by the interaction range of the spheres near each
+  boundary: every rank publishes a *reach map* (a coarse grid over its sub-box; per cell the
+  bounding box of its sphere centres and their largest radius), and sphere j becomes a ghost
+  on rank B when it lies within ``r_j + r_max(cell) + skin`` of some cell of B. A fine near
+  a face of fines gets a thin halo; only the neighbourhood of a large sphere reaches far.
+- :class:`Halo` — fixed send lists between rebuilds; :meth:`Halo.extend` appends the ghosts'
+  values to an owned array, :meth:`Halo.update` refreshes them in place (``Alltoallv``).
+- :func:`build_local` — :func:`packing.neighbours.build` over owned + ghost spheres, with
+  the ghosts' rows emptied, so that :func:`packing._kernels.forces` spends no time on them.
+- :func:`step_totals`, :func:`needs_rebuild`, :func:`imbalance` — the global reductions.
+
+All collectives are buffer-based (numpy arrays, no pickles). Launch with
+``mpiexec -n R python -m mpi4py ...``: an uncaught exception on one rank then calls
+``MPI_Abort`` and ends every rank instead of leaving the others waiting in a collective.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+from mpi4py import MPI
+from mpi4py.util.dtlib import from_numpy_dtype
+from numba import njit, prange
+
+from . import neighbours
+
+#: Bins of each weighted histogram of :func:`balance`, and how many times the bin holding
+#: the target weight is refined (the cut is placed to extent / 256³ of its target).
+HISTOGRAM_BINS = 256
+HISTOGRAM_ROUNDS = 3
+
+#: Cells per axis of the reach map over each rank's sub-box (:func:`select_ghosts`).
+REACH_CELLS = 8
+
+#: Relative margin on the ghost criterion, so that rounding in the point-to-box distance
+#: can only add a ghost, never lose one.
+_GHOST_MARGIN = 1e-12
+
+
+# --------------------------------------------------------------------------- partition
+@dataclass(frozen=True)
+class Partition:
+    """Recursive coordinate bisection of the box into one sub-box per rank.
+
+    Internal node k splits its sub-box at ``cut[k]`` along ``axis[k]``: centres with
+    ``x[axis] < cut`` go to child ``left[k]``, the others to ``right[k]``. A child ``c ≥ 0``
+    is another internal node, ``c < 0`` is the leaf of rank ``−c − 1``. Node 0 is the root.
+
+    Attributes
+    ----------
+    axis, cut, left, right : ndarray (R − 1,)
+    lo, hi : ndarray (R, 3)
+        Each rank's sub-box (the whole box on a single rank).
+    """
+
+    axis: np.ndarray
+    cut: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @property
+    def n_ranks(self) -> int:
+        return self.lo.shape[0]
+
+    def owner(self, x: np.ndarray) -> np.ndarray:
+        """The rank owning each centre of ``x`` (N, 3), as int32."""
+        rank = np.zeros(x.shape[0], dtype=np.int32)
+        if self.n_ranks == 1:
+            return rank
+        node = np.zeros(x.shape[0], dtype=np.int64)
+        active = np.arange(x.shape[0])
+        while active.size:
+            k = node[active]
+            child = np.where(x[active, self.axis[k]] < self.cut[k], self.left[k], self.right[k])
+            leaf = child < 0
+            rank[active[leaf]] = -child[leaf] - 1
+            node[active[~leaf]] = child[~leaf]
+            active = active[~leaf]
+        return rank
+
+
+def _bisection_tree(n_ranks: int):
+    """Topology of the RCB tree, breadth first: for each internal node its rank range
+    [first, stop), the ranks going left (the first half, rounded down), its children
+    (internal node index, or −rank − 1 for a leaf) and its depth."""
+    nodes = [(0, n_ranks, 0)] if n_ranks > 1 else []
+    left, right = [], []
+    k = 0
+    while k < len(nodes):
+        first, stop, depth = nodes[k]
+        middle = first + (stop - first) // 2
+        children = []
+        for a, b in ((first, middle), (middle, stop)):
+            if b - a == 1:
+                children.append(-a - 1)
+            else:
+                children.append(len(nodes))
+                nodes.append((a, b, depth + 1))
+        left.append(children[0])
+        right.append(children[1])
+        k += 1
+    ranks = np.array([(a, b) for a, b, _ in nodes], dtype=np.int64).reshape(-1, 2)
+    depth = np.array([d for _, _, d in nodes], dtype=np.int64)
+    return ranks, np.array(left, dtype=np.int64), np.array(right, dtype=np.int64), depth
+
+
+def balance(comm, x: np.ndarray, weight: np.ndarray, box) -> Partition:
+    """Recursive coordinate bisection of the box weighted by ``weight`` (collective).
+
+    Each node's sub-box is cut across its longest edge so that its ranks share the weight in
+    proportion to their number (a node of n ranks sends ⌊n/2⌋ left). The cut is found from
+    global weighted histograms of the centres (``Allreduce``), refined
+    :data:`HISTOGRAM_ROUNDS` times; it depends only on the global set of (centre, weight),
+    not on how the spheres are spread over the ranks.
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+    x : ndarray (n_local, 3)
+        Centres of the spheres this rank holds (any distribution over the ranks).
+    weight : ndarray (n_local,)
+        Work per sphere, e.g. Verlet partners + 1 (:func:`work`); integer-valued weights
+        give cuts independent of the summation order.
+    box : array-like (3,)
+        Cuts lie in [0, box] on every axis, periodic or not.
+
+    Returns
+    -------
+    Partition
+    """
+    box = np.asarray(box, dtype=float)
+    x = np.asarray(x, dtype=float)
+    weight = np.asarray(weight, dtype=float)
+    ranks, left, right, depth = _bisection_tree(comm.Get_size())
+    n_nodes = ranks.shape[0]
+    node_lo = np.zeros((n_nodes, 3))
+    node_hi = np.tile(box, (n_nodes, 1))
+    axis = np.zeros(n_nodes, dtype=np.int64)
+    cut = np.zeros(n_nodes)
+    rank_lo = np.zeros((comm.Get_size(), 3))
+    rank_hi = np.tile(box, (comm.Get_size(), 1))
+    sphere_node = np.zeros(x.shape[0], dtype=np.int64)  # −1 once in a leaf
+    if n_nodes == 0:
+        sphere_node[:] = -1
+    for level in range(int(depth.max(initial=-1)) + 1):
+        nodes = np.flatnonzero(depth == level)
+        axis[nodes] = np.argmax(node_hi[nodes] - node_lo[nodes], axis=1)
+        fraction = ((ranks[nodes, 0] + ranks[nodes, 1]) // 2 - ranks[nodes, 0]) \
+            / (ranks[nodes, 1] - ranks[nodes, 0])
+        slot_of_node = np.full(n_nodes, -1)
+        slot_of_node[nodes] = np.arange(nodes.size)
+        mine = np.flatnonzero(sphere_node >= 0)
+        slot = slot_of_node[sphere_node[mine]]
+        coord = x[mine, axis[nodes][slot]]
+        cut[nodes] = _weighted_cuts(comm, coord, weight[mine], slot, node_lo[nodes, axis[nodes]],
+                                    node_hi[nodes, axis[nodes]], fraction)
+        for k in nodes:
+            a = axis[k]
+            for child, side in ((left[k], "left"), (right[k], "right")):
+                lo, hi = node_lo[k].copy(), node_hi[k].copy()
+                if side == "left":
+                    hi[a] = cut[k]
+                else:
+                    lo[a] = cut[k]
+                if child >= 0:
+                    node_lo[child], node_hi[child] = lo, hi
+                else:
+                    rank_lo[-child - 1], rank_hi[-child - 1] = lo, hi
+        k = sphere_node[mine]
+        child = np.where(x[mine, axis[k]] < cut[k], left[k], right[k])
+        sphere_node[mine] = np.where(child >= 0, child, -1)
+    return Partition(axis=axis, cut=cut, left=left, right=right, lo=rank_lo, hi=rank_hi)
+
+
+def _weighted_cuts(comm, coord, weight, slot, window_lo, window_hi, fraction):
+    """For each node (``slot``), the coordinate below which ``fraction`` of the node's
+    global weight lies, by refining global histograms over a shrinking window."""
+    n_slots = window_lo.size
+    bins = HISTOGRAM_BINS
+    window_lo, window_hi = window_lo.astype(float).copy(), window_hi.astype(float).copy()
+    target = None
+    rows = np.arange(n_slots)
+    for round_index in range(HISTOGRAM_ROUNDS):
+        width = (window_hi - window_lo) / bins
+        # bucket 0: below the window; 1..bins: the bins; bins + 1: above
+        rel = (coord - window_lo[slot]) / np.where(width > 0, width, 1.0)[slot]
+        bucket = np.clip(np.floor(rel), -1, bins).astype(np.int64) + 1
+        local = np.bincount(slot * (bins + 2) + bucket, weights=weight,
+                            minlength=n_slots * (bins + 2)).reshape(n_slots, bins + 2)
+        hist = np.empty_like(local)
+        comm.Allreduce(local, hist, op=MPI.SUM)
+        if target is None:
+            target = fraction * hist.sum(axis=1)
+        below = np.cumsum(hist, axis=1)[:, :bins + 1]  # weight below each bin edge
+        edge = np.array([np.searchsorted(below[s], target[s], side="right") - 1
+                         for s in range(n_slots)])
+        edge = np.clip(edge, 0, bins - 1)
+        if round_index == HISTOGRAM_ROUNDS - 1:
+            closer_right = below[rows, edge + 1] - target < target - below[rows, edge]
+            cut = window_lo + (edge + closer_right) * width
+        else:
+            window_lo, window_hi = window_lo + edge * width, window_lo + (edge + 1) * width
+    empty = hist.sum(axis=1) == 0  # nothing to share: cut in the middle
+    return np.where(empty, 0.5 * (window_lo + window_hi), cut)
+
+
+def work(nlist: neighbours.NeighbourList, n_owned: int | None = None) -> np.ndarray:
+    """Work per sphere for :func:`balance`: its Verlet partners + 1 (force loop + update)."""
+    n = nlist.start.size - 1 if n_owned is None else n_owned
+    return np.diff(nlist.start[:n + 1]) + 1
+
+
+def imbalance(comm, local_work: float) -> float:
+    """max / mean of the ranks' total work (1 is perfect balance)."""
+    total = np.array([local_work, local_work], dtype=float)
+    out = np.empty(2)
+    comm.Allreduce(total[:1], out[:1], op=MPI.MAX)
+    comm.Allreduce(total[1:], out[1:], op=MPI.SUM)
+    mean = out[1] / comm.Get_size()
+    return float(out[0] / mean) if mean > 0 else 1.0
+
+
+# --------------------------------------------------------------------------- communication
+def _alltoallv(comm, send: np.ndarray, send_counts: np.ndarray, recv_counts: np.ndarray,
+               out: np.ndarray | None = None) -> np.ndarray:
+    """Rows of ``send`` (grouped by destination, ``send_counts`` per rank) to every rank;
+    returns the received rows grouped by source (into ``out`` if given)."""
+    send = np.ascontiguousarray(send)
+    row = int(np.prod(send.shape[1:], dtype=np.int64))
+    if out is None:
+        out = np.empty((int(recv_counts.sum()),) + send.shape[1:], dtype=send.dtype)
+    datatype = from_numpy_dtype(send.dtype)
+    sc, rc = send_counts * row, recv_counts * row
+    sd = np.concatenate([[0], np.cumsum(sc)[:-1]])
+    rd = np.concatenate([[0], np.cumsum(rc)[:-1]])
+    comm.Alltoallv([send, (sc, sd), datatype], [out, (rc, rd), datatype])
+    return out
+
+
+def _exchange_counts(comm, send_counts: np.ndarray) -> np.ndarray:
+    recv_counts = np.empty_like(send_counts)
+    comm.Alltoall(send_counts, recv_counts)
+    return recv_counts
+
+
+def migrate(comm, destination: np.ndarray, arrays: Mapping[str, np.ndarray],
+            order_by: str | None = "ids") -> dict:
+    """Send every sphere to rank ``destination[i]``, all its per-sphere arrays together.
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+    destination : ndarray (n_local,) int
+        New owner of each local sphere, e.g. ``partition.owner(x)``.
+    arrays : mapping name -> ndarray (n_local, ...)
+        The per-sphere state (positions, velocities, radii, flags, ids, ...); any dtype.
+    order_by : str or None
+        Name of an array to sort the received spheres by (the global ``ids``), so that the
+        local order does not depend on where a sphere came from; ``None`` keeps the
+        arrival order (by source rank, then source order).
+
+    Returns
+    -------
+    dict name -> ndarray (n_new, ...)
+    """
+    destination = np.asarray(destination, dtype=np.int64)
+    order = np.argsort(destination, kind="stable")
+    send_counts = np.bincount(destination, minlength=comm.Get_size()).astype(np.int64)
+    recv_counts = _exchange_counts(comm, send_counts)
+    out = {name: _alltoallv(comm, np.asarray(values)[order], send_counts, recv_counts)
+           for name, values in arrays.items()}
+    if order_by is not None:
+        canonical = np.argsort(out[order_by], kind="stable")
+        out = {name: np.ascontiguousarray(values[canonical]) for name, values in out.items()}
+    return out
+
+
+@dataclass(frozen=True)
+class Halo:
+    """Which owned spheres each rank sends as ghosts, fixed between two rebuilds.
+
+    Local arrays hold the ``n_owned`` owned spheres first and the ``n_ghosts`` ghosts after,
+    grouped by source rank in the source's order.
+
+    Attributes
+    ----------
+    comm : mpi4py communicator
+    n_owned : int
+    send_index : ndarray (S,) int64
+        Owned indices to send, grouped by destination rank.
+    send_counts, recv_counts : ndarray (R,) int64
+    source : ndarray (n_ghosts,) int32
+        Owning rank of each ghost.
+    """
+
+    comm: object
+    n_owned: int
+    send_index: np.ndarray
+    send_counts: np.ndarray
+    recv_counts: np.ndarray
+    source: np.ndarray
+
+    @property
+    def n_ghosts(self) -> int:
+        return int(self.recv_counts.sum())
+
+    def ghosts_of(self, owned: np.ndarray) -> np.ndarray:
+        """The ghosts' values of a per-sphere quantity given for the owned spheres."""
+        return _alltoallv(self.comm, np.asarray(owned)[self.send_index], self.send_counts,
+                          self.recv_counts)
+
+    def extend(self, owned: np.ndarray) -> np.ndarray:
+        """Owned values followed by the ghosts' values: a new local array."""
+        owned = np.asarray(owned)
+        out = np.empty((self.n_owned + self.n_ghosts,) + owned.shape[1:], dtype=owned.dtype)
+        out[:self.n_owned] = owned[:self.n_owned]
+        self.update(out)
+        return out
+
+    def update(self, local: np.ndarray) -> None:
+        """Refresh the ghost rows of a local array in place from their owners' rows."""
+        _alltoallv(self.comm, local[:self.n_owned][self.send_index], self.send_counts,
+                   self.recv_counts, out=local[self.n_owned:])
+
+
+# --------------------------------------------------------------------------- ghost selection
+@dataclass(frozen=True)
+class ReachMap:
+    """Where each rank's spheres are and how far they reach, gathered from every rank.
+
+    Rank b's cells are ``cell_start[b]:cell_start[b + 1]``; cell c holds spheres with
+    centres in ``[cell_lo[c], cell_hi[c]]`` and radii up to ``cell_rmax[c]``. ``rank_lo``
+    and ``rank_hi`` bound all of rank b's cells, ``rank_rmax`` their largest radius.
+    """
+
+    cell_start: np.ndarray
+    cell_lo: np.ndarray
+    cell_hi: np.ndarray
+    cell_rmax: np.ndarray
+    rank_lo: np.ndarray
+    rank_hi: np.ndarray
+    rank_rmax: np.ndarray
+
+
+def reach_map(comm, x: np.ndarray, r: np.ndarray, lo, hi, box, periodic, skin: float,
+              cells: int = REACH_CELLS) -> ReachMap:
+    """Gather every rank's reach map (collective).
+
+    Each rank bins its owned centres into ``cells``³ cells over its sub-box ``[lo, hi]``
+    and keeps, per occupied cell, the bounding box of the centres and the largest radius.
+    Cells that no sphere outside the sub-box can reach (more than
+    ``r_cell + r_max + skin`` inside every face shared with another rank) are dropped.
+    ``cells=1`` gives the classic halo sized by the rank's largest sphere, for comparison.
+    """
+    x = np.asarray(x, dtype=float)
+    r = np.asarray(r, dtype=float)
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    box = np.asarray(box, dtype=float)
+    periodic = np.asarray(periodic, dtype=bool)
+    r_max = np.array([r.max(initial=0.0)])
+    comm.Allreduce(MPI.IN_PLACE, r_max, op=MPI.MAX)
+    extent = np.where(hi > lo, hi - lo, 1.0)
+    index = np.clip(np.floor((x - lo) / extent * cells), 0, cells - 1).astype(np.int64)
+    key = (index[:, 0] * cells + index[:, 1]) * cells + index[:, 2]
+    order = np.argsort(key, kind="stable")
+    first = np.flatnonzero(np.diff(key[order], prepend=-1)) if key.size else np.zeros(0, int)
+    if first.size:
+        cell_lo = np.minimum.reduceat(x[order], first, axis=0)
+        cell_hi = np.maximum.reduceat(x[order], first, axis=0)
+        cell_rmax = np.maximum.reduceat(r[order], first)
+    else:
+        cell_lo, cell_hi, cell_rmax = np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+    # faces with another rank behind them: inside the box, or periodic and not the whole axis
+    whole = periodic & (lo == 0.0) & (hi == box)
+    open_lo = ~whole & (periodic | (lo > 0.0))
+    open_hi = ~whole & (periodic | (hi < box))
+    reach = (cell_rmax + r_max[0] + skin)[:, None]
+    keep = np.any((open_lo & (cell_lo - reach < lo)) | (open_hi & (cell_hi + reach > hi)),
+                  axis=1)
+    mine = np.hstack([cell_lo[keep], cell_hi[keep], cell_rmax[keep, None]])
+    counts = np.empty(comm.Get_size(), dtype=np.int64)
+    comm.Allgather(np.array([mine.shape[0]], dtype=np.int64), counts)
+    table = np.empty((int(counts.sum()), 7))
+    displs = np.concatenate([[0], np.cumsum(counts * 7)[:-1]])
+    comm.Allgatherv(np.ascontiguousarray(mine), [table, (counts * 7, displs), MPI.DOUBLE])
+    cell_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    n_ranks = counts.size
+    rank_lo = np.full((n_ranks, 3), np.inf)
+    rank_hi = np.full((n_ranks, 3), -np.inf)
+    rank_rmax = np.full(n_ranks, -np.inf)
+    for b in range(n_ranks):
+        rows = table[cell_start[b]:cell_start[b + 1]]
+        if rows.size:
+            rank_lo[b], rank_hi[b] = rows[:, :3].min(axis=0), rows[:, 3:6].max(axis=0)
+            rank_rmax[b] = rows[:, 6].max()
+    return ReachMap(cell_start=cell_start, cell_lo=np.ascontiguousarray(table[:, :3]),
+                    cell_hi=np.ascontiguousarray(table[:, 3:6]),
+                    cell_rmax=np.ascontiguousarray(table[:, 6]), rank_lo=rank_lo,
+                    rank_hi=rank_hi, rank_rmax=rank_rmax)
+
+
+@njit(cache=True, inline="always")
+def _gap(xa, lo, hi, length, periodic):
+    """Distance along one axis from a point to the interval [lo, hi] (lo ≤ hi), over the
+    periodic images when the axis is periodic."""
+    if lo <= xa <= hi:
+        return 0.0
+    if xa < lo:
+        g = lo - xa
+        return min(g, xa + length - hi) if periodic else g
+    g = xa - hi
+    return min(g, lo + length - xa) if periodic else g
+
+
+@njit(cache=True, inline="always")
+def _box_distance2(x, i, lo, hi, b, box, periodic):
+    d2 = 0.0
+    for a in range(3):
+        g = _gap(x[i, a], lo[b, a], hi[b, a], box[a], periodic[a])
+        d2 += g * g
+    return d2
+
+
+@njit(cache=True, parallel=True)
+def ghost_mask(x, r, rank, cell_start, cell_lo, cell_hi, cell_rmax, rank_lo, rank_hi,
+               rank_rmax, box, periodic, skin, margin):
+    """``mask[i, b]`` = 1 when sphere i (owned by ``rank``) lies within
+    r_i + r_max(cell) + skin of some cell of rank b ≠ ``rank`` (per-rank bounding boxes
+    first, to skip far ranks)."""
+    n = x.shape[0]
+    n_ranks = rank_lo.shape[0]
+    mask = np.zeros((n, n_ranks), dtype=np.uint8)
+    scale = (1.0 + margin) ** 2
+    for i in prange(n):
+        for b in range(n_ranks):
+            if b == rank or cell_start[b + 1] == cell_start[b]:
+                continue
+            reach = r[i] + rank_rmax[b] + skin
+            if _box_distance2(x, i, rank_lo, rank_hi, b, box, periodic) >= reach * reach * scale:
+                continue
+            for c in range(cell_start[b], cell_start[b + 1]):
+                reach = r[i] + cell_rmax[c] + skin
+                if _box_distance2(x, i, cell_lo, cell_hi, c, box, periodic) \
+                        < reach * reach * scale:
+                    mask[i, b] = 1
+                    break
+    return mask
+
+
+def select_ghosts(comm, x: np.ndarray, r: np.ndarray, partition: Partition, box, periodic,
+                  skin: float, cells: int = REACH_CELLS) -> Halo:
+    """The halo for the current owned spheres (collective).
+
+    Sphere j owned here is sent to rank b when it lies within ``r_j + r_max + skin`` of a
+    cell of b's reach map (:func:`reach_map`), which holds every j with a partner i of b at
+    d_ij < r_i + r_j + skin: the pairs of the serial Verlet list. On a periodic axis the
+    distance is taken over the images, and the ghost keeps its wrapped position.
+    """
+    rank = comm.Get_rank()
+    box = np.asarray(box, dtype=float)
+    periodic = np.asarray(periodic, dtype=np.bool_)
+    x = np.ascontiguousarray(x, dtype=float)
+    r = np.ascontiguousarray(r, dtype=float)
+    reach = reach_map(comm, x, r, partition.lo[rank], partition.hi[rank], box, periodic, skin,
+                      cells)
+    mask = ghost_mask(x, r, rank, reach.cell_start, reach.cell_lo, reach.cell_hi,
+                      reach.cell_rmax, reach.rank_lo, reach.rank_hi, reach.rank_rmax, box,
+                      periodic, float(skin), _GHOST_MARGIN)
+    target, index = np.nonzero(mask.T)  # grouped by destination, owned order inside
+    send_counts = np.bincount(target, minlength=comm.Get_size()).astype(np.int64)
+    recv_counts = _exchange_counts(comm, send_counts)
+    source = np.repeat(np.arange(comm.Get_size(), dtype=np.int32), recv_counts)
+    return Halo(comm=comm, n_owned=x.shape[0], send_index=index.astype(np.int64),
+                send_counts=send_counts, recv_counts=recv_counts, source=source)
+
+
+# --------------------------------------------------------------------------- local lists
+def build_local(halo: Halo, x_local: np.ndarray, r_local: np.ndarray, box, periodic,
+                skin: float, grid: str = "hierarchical", ratio: float = 2.0):
+    """Verlet list over owned + ghost spheres with the ghosts' rows emptied.
+
+    The owned spheres' rows hold exactly their serial partners (every partner is local:
+    :func:`select_ghosts`); the ghosts keep no partners, so :func:`packing._kernels.forces`
+    computes nothing for them (their outputs are to be ignored).
+    """
+    nlist = neighbours.build(x_local, r_local, box, periodic, skin, grid, ratio)
+    n = halo.n_owned
+    start = nlist.start.copy()
+    start[n + 1:] = start[n]
+    return dataclasses.replace(nlist, start=start, nbr=nlist.nbr[:start[n]])
+
+
+@dataclass(frozen=True)
+class LocalSpheres:
+    """One rank's spheres between two rebuilds: owned first, ghosts after.
+
+    Attributes
+    ----------
+    halo : Halo
+    x, r, typ : ndarray (n_owned + n_ghosts, ...)
+        Local positions, radii and types; ``x[:halo.n_owned]`` are the owned positions (a
+        view: the integrator updates them in place, :meth:`Halo.update` then refreshes the
+        ghost rows).
+    nlist : packing.neighbours.NeighbourList
+        From :func:`build_local`.
+    """
+
+    halo: Halo
+    x: np.ndarray
+    r: np.ndarray
+    typ: np.ndarray
+    nlist: neighbours.NeighbourList
+
+    @property
+    def n_owned(self) -> int:
+        return self.halo.n_owned
+
+
+def localize(comm, partition: Partition, x: np.ndarray, r: np.ndarray, typ: np.ndarray, box,
+             periodic, skin: float, grid: str = "hierarchical", ratio: float = 2.0,
+             cells: int = REACH_CELLS) -> LocalSpheres:
+    """Halo, local arrays and Verlet list for the owned spheres ``x, r, typ`` (collective):
+    :func:`select_ghosts`, :meth:`Halo.extend` and :func:`build_local` in one call."""
+    halo = select_ghosts(comm, x, r, partition, box, periodic, skin, cells)
+    x_local, r_local = halo.extend(x), halo.extend(r)
+    nlist = build_local(halo, x_local, r_local, box, periodic, skin, grid, ratio)
+    return LocalSpheres(halo=halo, x=x_local, r=r_local, typ=halo.extend(typ), nlist=nlist)
+
+
+# --------------------------------------------------------------------------- reductions
+@dataclass(frozen=True)
+class StepTotals:
+    """Global values of one step, over the owned spheres of every rank."""
+
+    n_converged: int
+    n_spheres: int
+    max_overlap: float
+    kinetic_energy: float
+    max_shift: float
+
+
+def step_totals(comm, converged: np.ndarray, max_sigma: np.ndarray, kinetic: float,
+                max_shift: float) -> StepTotals:
+    """Converged count, sphere count, max overlap (max σ, at least 0), kinetic energy and
+    largest displacement since the build, from this rank's owned spheres (collective:
+    one ``Allreduce`` for the sums and one for the maxima)."""
+    sums = np.array([np.count_nonzero(converged), converged.size, kinetic], dtype=float)
+    maxima = np.array([np.max(max_sigma, initial=0.0), max_shift], dtype=float)
+    comm.Allreduce(MPI.IN_PLACE, sums, op=MPI.SUM)
+    comm.Allreduce(MPI.IN_PLACE, maxima, op=MPI.MAX)
+    return StepTotals(n_converged=int(sums[0]), n_spheres=int(sums[1]),
+                      max_overlap=float(maxima[0]), kinetic_energy=float(sums[2]),
+                      max_shift=float(maxima[1]))
+
+
+def needs_rebuild(comm, nlist: neighbours.NeighbourList, n_owned: int, max_shift: float,
+                  radius: np.ndarray | None = None) -> bool:
+    """:meth:`NeighbourList.needs_rebuild` over all ranks: the largest displacement plus
+    radius growth of any owned sphere anywhere against half the skin (collective)."""
+    growth = 0.0 if radius is None else float(
+        np.max(radius[:n_owned] - nlist.r_build[:n_owned], initial=0.0))
+    value = np.array([max_shift + growth])
+    comm.Allreduce(MPI.IN_PLACE, value, op=MPI.MAX)
+    return bool(value[0] > 0.5 * nlist.skin)
