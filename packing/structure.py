@@ -222,11 +222,11 @@ def radial_distribution(packing: Packing, type_a, type_b, bins=100, r_max=None,
         edges = (np.linspace(GAP_EDGES[0], GAP_EDGES[-1], int(bins) + 1) if np.ndim(bins) == 0
                  else np.asarray(bins, dtype=float))
         if edges[0] < -1.0:
-            raise ConfigError("bins", edges[0], "scaled-gap edges of at least −1")
+            raise ConfigError("bins", float(edges[0]), "scaled-gap edges of at least −1")
     if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0):
         raise ConfigError("bins", bins, "a positive bin count or increasing edges")
     if variable == "distance" and edges[0] < 0:
-        raise ConfigError("bins", edges[0], "distance edges of at least 0")
+        raise ConfigError("bins", float(edges[0]), "distance edges of at least 0")
     x, boxsize = _periodic_box(packing)
     in_a, in_b = packing.type == a, packing.type == b
     ra, rb = packing.radius[in_a], packing.radius[in_b]
