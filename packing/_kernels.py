@@ -44,27 +44,62 @@ def _min_image(d, box, periodic):
 
 
 # --------------------------------------------------------------------------- neighbour search
-@njit(cache=True)
-def cell_keys(x, level_of, width, ncell, level_offset, periodic):
-    """Global cell key (level offset + linear cell index at the sphere's level) per sphere."""
+@njit(cache=True, parallel=True)
+def cell_keys(x, level_of, inv_width, ncell, level_offset):
+    """Global cell key (level offset + linear cell index at the sphere's level) per sphere;
+    ``inv_width`` (L, 3) is one over the cell edge, as in :func:`search_levels`."""
     n = x.shape[0]
     keys = np.empty(n, dtype=np.int64)
-    for i in range(n):
+    for i in prange(n):
         level = level_of[i]
         key = 0
         for a in range(3):
-            c = int(math.floor(x[i, a] / width[level, a]))
+            c = int(math.floor(x[i, a] * inv_width[level, a]))
             c = min(max(c, 0), ncell[level, a] - 1)
             key = key * ncell[level, a] + c
         keys[i] = level_offset[level] + key
     return keys
 
 
+@njit(cache=True)
+def counting_sort(keys, n_keys):
+    """Stable counting sort of integer keys in [0, n_keys).
+
+    Returns
+    -------
+    order : ndarray (N,) int32
+        Indices sorted by key, ties in index order.
+    key_start : ndarray (n_keys + 1,) int64
+        Key k holds ``order[key_start[k]:key_start[k + 1]]`` (empty keys included).
+    """
+    key_start = np.zeros(n_keys + 1, dtype=np.int64)
+    for i in range(keys.size):
+        key_start[keys[i] + 1] += 1
+    for k in range(n_keys):
+        key_start[k + 1] += key_start[k]
+    fill = key_start[:n_keys].copy()
+    order = np.empty(keys.size, dtype=np.int32)
+    for i in range(keys.size):
+        order[fill[keys[i]]] = i
+        fill[keys[i]] += 1
+    return order, key_start
+
+
+@njit(cache=True)
+def level_maxima(values, level_of, n_levels):
+    """Largest value per level (0 for an empty level)."""
+    out = np.zeros(n_levels)
+    for i in range(values.size):
+        out[level_of[i]] = max(out[level_of[i]], values[i])
+    return out
+
+
 @njit(cache=True, inline="always")
-def _cell_range(xa, reach, width, n, periodic):
-    """First cell and number of cells along one axis covering [xa − reach, xa + reach]."""
-    first = int(math.floor((xa - reach) / width))
-    last = int(math.floor((xa + reach) / width))
+def _cell_range(xa, reach, inv_width, n, periodic):
+    """First cell and number of cells along one axis covering [xa − reach, xa + reach]
+    (cells of width 1 / ``inv_width``; multiplying, not dividing, keeps the search cheap)."""
+    first = int(math.floor((xa - reach) * inv_width))
+    last = int(math.floor((xa + reach) * inv_width))
     if periodic:
         if last - first + 1 >= n:  # the range wraps onto itself: every cell once
             return 0, n
@@ -72,53 +107,6 @@ def _cell_range(xa, reach, width, n, periodic):
     first = max(first, 0)
     last = min(last, n - 1)
     return first, max(last - first + 1, 0)
-
-
-_HASH_MULTIPLIER = np.uint64(0x9E3779B97F4A7C15)
-
-
-@njit(cache=True)
-def cell_hash_table(cell_key):
-    """Open-addressing hash table (linear probing) of the occupied cells' keys.
-
-    Returns ``(table_key, table_slot, bits)``: a power-of-two table at most half full;
-    ``table_slot`` is the index of the cell in ``cell_key`` (−1 marks an empty entry).
-    """
-    bits = 1
-    while (1 << bits) < 2 * cell_key.size + 2:
-        bits += 1
-    size = 1 << bits
-    table_key = np.full(size, -1, dtype=np.int64)
-    table_slot = np.full(size, -1, dtype=np.int64)
-    for slot in range(cell_key.size):
-        h = _hash(cell_key[slot], bits)
-        while table_slot[h] >= 0:
-            h = (h + 1) & (size - 1)
-        table_key[h] = cell_key[slot]
-        table_slot[h] = slot
-    return table_key, table_slot, bits
-
-
-@njit(cache=True, inline="always")
-def _hash(key, bits):
-    return np.int64((np.uint64(key) * _HASH_MULTIPLIER) >> np.uint64(64 - bits))
-
-
-@njit(cache=True, inline="always")
-def _find(table_key, table_slot, bits, key):
-    """Index of cell ``key`` in the sorted cell list, or −1 if the cell is empty.
-
-    With ``bits == 0`` the table is dense: ``table_slot[key]`` is the index directly (−1 for
-    an empty cell), which keeps neighbouring cells adjacent in memory."""
-    if bits == 0:
-        return table_slot[key]
-    h = _hash(key, bits)
-    mask = table_key.size - 1
-    while table_slot[h] >= 0:
-        if table_key[h] == key:
-            return table_slot[h]
-        h = (h + 1) & mask
-    return -1
 
 
 @njit(cache=True, inline="always")
@@ -131,102 +119,110 @@ def _wrap(c, n):
     return c
 
 
+@njit(cache=True, inline="always")
+def _scan_members(i, xi0, xi1, xi2, ri, x, r, b0, b1, b2, p0, p1, p2, skin, cell_members,
+                  first, last, found, pos, end, out, fill):
+    """Partners of sphere i among ``cell_members[first:last]`` (box edges ``b*``, periodic
+    flags ``p*``); returns (found, pos)."""
+    for m in range(first, last):
+        j = cell_members[m]
+        if j == i:
+            continue
+        d0 = _min_image(xi0 - x[j, 0], b0, p0)
+        d1 = _min_image(xi1 - x[j, 1], b1, p1)
+        d2 = _min_image(xi2 - x[j, 2], b2, p2)
+        cut = ri + r[j] + skin
+        if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
+            if fill and pos < end:
+                out[pos] = j
+                pos += 1
+            found += 1
+    return found, pos
+
+
 @njit(cache=True, parallel=True)
-def search_levels(x, r, level_of, width, ncell, level_offset, level_rmax, box, periodic,
-                  skin, table_key, table_slot, bits, cell_start, cell_members, counts, start,
-                  out):
+def search_levels(x, r, level_of, inv_width, ncell, level_offset, level_rmax, box, periodic,
+                  skin, cell_start, cell_members, counts, start, out):
     """Pairs closer than r_i + r_j + skin, found in the sphere's own and coarser levels.
 
     Same-level pairs are found from both sides; a pair across levels only from the smaller
     sphere's side (Ogarko & Luding 2012), so the search never scans fine cells from a large
     sphere. It writes the number of partners to ``counts[i]`` and, unless ``out.size == 0``,
     the partners to ``out[start[i]:start[i + 1]]`` (as many as fit: a caller that guessed
-    the capacities compares ``counts`` with them). Occupied cells are found through the
-    hash table of :func:`cell_hash_table`; cell c holds
-    ``cell_members[cell_start[c]:cell_start[c + 1]]``.
+    the capacities compares ``counts`` with them). Cell c (global key) holds
+    ``cell_members[cell_start[c]:cell_start[c + 1]]``; the cells of one row along the last
+    axis are consecutive keys, so each row is scanned as one (or, wrapped, two) runs.
+    ``inv_width`` (L, 3) is one over the cell edge; the searched reach is widened by a
+    relative 10⁻⁹ so that rounding in the products never drops a boundary cell.
     """
     n = x.shape[0]
-    n_levels = width.shape[0]
+    n_levels = inv_width.shape[0]
     fill = out.size > 0
+    b0, b1, b2 = box[0], box[1], box[2]
+    p0, p1, p2 = periodic[0], periodic[1], periodic[2]
     for i in prange(n):
         found = 0
         pos = start[i] if fill else 0
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        end = start[i + 1] if fill else 0
+        xi0, xi1, xi2, ri = x[i, 0], x[i, 1], x[i, 2], r[i]
         for level in range(level_of[i], n_levels):
             if level_rmax[level] <= 0.0:
                 continue
-            reach = r[i] + level_rmax[level] + skin
+            reach = (ri + level_rmax[level] + skin) * (1.0 + 1e-9)
             n0, n1, n2 = ncell[level, 0], ncell[level, 1], ncell[level, 2]
-            lo0, k0 = _cell_range(xi0, reach, width[level, 0], n0, periodic[0])
-            lo1, k1 = _cell_range(xi1, reach, width[level, 1], n1, periodic[1])
-            lo2, k2 = _cell_range(xi2, reach, width[level, 2], n2, periodic[2])
+            lo0, k0 = _cell_range(xi0, reach, inv_width[level, 0], n0, p0)
+            lo1, k1 = _cell_range(xi1, reach, inv_width[level, 1], n1, p1)
+            lo2, k2 = _cell_range(xi2, reach, inv_width[level, 2], n2, p2)
+            if k2 == 0:
+                continue
+            c2 = _wrap(lo2, n2)
+            run = min(k2, n2 - c2)  # cells c2 .. c2 + run − 1, then 0 .. k2 − run − 1
             for a0 in range(k0):
                 c0 = _wrap(lo0 + a0, n0)
                 for a1 in range(k1):
                     row = level_offset[level] + (c0 * n1 + _wrap(lo1 + a1, n1)) * n2
-                    for a2 in range(k2):
-                        key = row + _wrap(lo2 + a2, n2)
-                        slot = _find(table_key, table_slot, bits, key)
-                        if slot < 0:
-                            continue
-                        for m in range(cell_start[slot], cell_start[slot + 1]):
-                            j = cell_members[m]
-                            if j == i:
-                                continue
-                            d0 = _min_image(xi0 - x[j, 0], box[0], periodic[0])
-                            d1 = _min_image(xi1 - x[j, 1], box[1], periodic[1])
-                            d2 = _min_image(xi2 - x[j, 2], box[2], periodic[2])
-                            cut = r[i] + r[j] + skin
-                            if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
-                                if fill and pos < start[i + 1]:
-                                    out[pos] = j
-                                    pos += 1
-                                found += 1
+                    found, pos = _scan_members(
+                        i, xi0, xi1, xi2, ri, x, r, b0, b1, b2, p0, p1, p2, skin,
+                        cell_members, cell_start[row + c2], cell_start[row + c2 + run], found,
+                        pos, end, out, fill)
+                    if run < k2:
+                        found, pos = _scan_members(
+                            i, xi0, xi1, xi2, ri, x, r, b0, b1, b2, p0, p1, p2, skin,
+                            cell_members, cell_start[row], cell_start[row + k2 - run], found,
+                            pos, end, out, fill)
         counts[i] = found
 
 
 @njit(cache=True, parallel=True)
-def compact(buffer, buffer_start, counts):
-    """CSR list from per-sphere slots ``buffer[buffer_start[i]:]`` holding ``counts[i]``
-    entries each."""
+def full_lists(slots, slot_start, counts, level_of):
+    """Full CSR lists from the own-level-and-coarser search results.
+
+    Sphere i's own partners are ``slots[slot_start[i]:slot_start[i] + counts[i]]``; each
+    pair across levels is also added to the coarser sphere's list, after its own partners
+    (finer partners in index order, so the result is deterministic). The copy of the own
+    partners runs in parallel; the mirror of cross-level pairs is one serial pass over them.
+    """
     n = counts.size
-    start = np.zeros(n + 1, dtype=np.int64)
-    start[1:] = np.cumsum(counts)
-    nbr = np.empty(start[n], dtype=np.int32)
-    for i in prange(n):
-        for m in range(counts[i]):
-            nbr[start[i] + m] = buffer[buffer_start[i] + m]
-    return start, nbr
-
-
-@njit(cache=True)
-def add_reverse_pairs(own_start, own_nbr, level_of):
-    """Full CSR list from the own-level-and-coarser lists by adding each cross-level pair
-    to the coarser sphere's list too (serial, deterministic order)."""
-    n = own_start.size - 1
-    degree = np.empty(n, dtype=np.int64)
+    degree = counts.copy()
     for i in range(n):
-        degree[i] = own_start[i + 1] - own_start[i]
-    for i in range(n):
-        for m in range(own_start[i], own_start[i + 1]):
-            j = own_nbr[m]
+        for m in range(slot_start[i], slot_start[i] + counts[i]):
+            j = slots[m]
             if level_of[j] != level_of[i]:
                 degree[j] += 1
     start = np.zeros(n + 1, dtype=np.int64)
-    for i in range(n):
-        start[i + 1] = start[i] + degree[i]
+    start[1:] = np.cumsum(degree)
     nbr = np.empty(start[n], dtype=np.int32)
-    pos = start[:n].copy()
+    for i in prange(n):
+        offset = start[i] - slot_start[i]
+        for m in range(slot_start[i], slot_start[i] + counts[i]):
+            nbr[offset + m] = slots[m]
+    fill = start[:n] + counts
     for i in range(n):
-        for m in range(own_start[i], own_start[i + 1]):
-            nbr[pos[i]] = own_nbr[m]
-            pos[i] += 1
-    for i in range(n):
-        for m in range(own_start[i], own_start[i + 1]):
-            j = own_nbr[m]
+        for m in range(slot_start[i], slot_start[i] + counts[i]):
+            j = slots[m]
             if level_of[j] != level_of[i]:
-                nbr[pos[j]] = i
-                pos[j] += 1
+                nbr[fill[j]] = i
+                fill[j] += 1
     return start, nbr
 
 

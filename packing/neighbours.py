@@ -5,9 +5,9 @@ of cell size ``c_L = (2 r_min + skin)·ratio^L``; a sphere lives in the finest l
 cells hold its interaction diameter 2r + skin. A sphere searches its own level and the
 coarser ones (at most 3×3×3 cells each), so a large sphere never scans the many fine
 cells it covers; pairs across levels are then added to the coarser sphere's list as well,
-giving full lists. Cells are looked up in a dense table when there are at most 8 cells per
-sphere, otherwise in a hash table of the occupied cells only, so memory is O(N) however fine
-the finest level is. ``grid="single"`` uses one level sized by the
+giving full lists. Spheres are grouped by cell with a counting sort into one dense
+table of every cell; a sparse level gets larger cells (at most a few per member sphere), so
+the table is O(N) however fine the finest level is and a search scans few empty cells. ``grid="single"`` uses one level sized by the
 largest sphere: the classic linked-cell list, kept for comparison.
 """
 from __future__ import annotations
@@ -55,6 +55,18 @@ class NeighbourList:
         return max_shift + growth > 0.5 * self.skin
 
 
+#: Cells of a level are its interaction size divided by this (a search reaches at most
+#: about one interaction size, so finer cells fit the searched region more tightly and a
+#: sphere checks fewer distant candidates) ...
+CELL_REFINE = 2.0
+
+#: ... unless the level would then have more than this many cells per member sphere: a
+#: sparse level gets larger cells, so that a search scans few empty cells and the dense
+#: cell table stays O(N) however fine the finest level is. Both constants were measured
+#: with ``benchmarks/packing_rebuild.py`` (docs/packing.md, Performance).
+CELLS_PER_SPHERE = 4.0
+
+
 def grid_levels(radius, box, skin, grid="hierarchical", ratio=2.0):
     """Level of each sphere and the cell geometry of each level.
 
@@ -62,8 +74,11 @@ def grid_levels(radius, box, skin, grid="hierarchical", ratio=2.0):
     -------
     level_of : ndarray (N,) int32
     width : ndarray (L, 3)
-        Cell edge per level and axis (box / number of cells, at least the level's size).
+        Cell edge per level and axis (box / number of cells): the level's size over
+        :data:`CELL_REFINE`, or more for a sparse level.
     ncell : ndarray (L, 3) int64
+        Cells per axis (a sparse level has at most about :data:`CELLS_PER_SPHERE` cells per
+        member sphere).
     level_rmax : ndarray (L,)
         Largest radius in each level (0 for an empty level).
     """
@@ -80,27 +95,41 @@ def grid_levels(radius, box, skin, grid="hierarchical", ratio=2.0):
         level_of = np.minimum(level_of, n_levels - 1)
         sizes[-1] = max(sizes[-1], 2.0 * r_max + skin)
     box = np.asarray(box, dtype=float)
-    ncell = np.maximum(1, np.floor(box[None, :] / sizes[:, None])).astype(np.int64)
+    ncell = np.maximum(1, np.floor(box[None, :] * CELL_REFINE / sizes[:, None]))
+    budget = np.maximum(1.0, CELLS_PER_SPHERE * np.bincount(level_of, minlength=len(sizes)))
+    excess = np.maximum(1.0, np.prod(ncell, axis=1) / budget) ** (1.0 / 3.0)
+    ncell = np.maximum(1, np.floor(ncell / excess[:, None])).astype(np.int64)
     width = box[None, :] / ncell
-    level_rmax = np.zeros(len(sizes))
-    np.maximum.at(level_rmax, level_of, radius)
+    level_rmax = _kernels.level_maxima(radius, level_of, len(sizes))
     return level_of, width, ncell, level_rmax
 
 
-def _cell_keys(x, radius, box, periodic, skin, grid, ratio):
+def _cell_order(x, radius, box, periodic, skin, grid, ratio):
+    """Spheres sorted by level and cell (a counting sort) and the grid they were sorted on.
+
+    Returns ``(order, cell_start, grid)``: cell c (global key) holds
+    ``order[cell_start[c]:cell_start[c + 1]]``; ``grid`` is ``(level_of, inv_width, ncell,
+    level_offset, level_rmax)`` with ``inv_width = 1 / width``.
+    """
     level_of, width, ncell, level_rmax = grid_levels(radius, box, skin, grid, ratio)
-    level_offset = np.concatenate([[0], np.cumsum(np.prod(ncell, axis=1))[:-1]]).astype(np.int64)
-    keys = _kernels.cell_keys(x, level_of, width, ncell, level_offset, periodic)
-    return keys, level_of, width, ncell, level_offset, level_rmax
+    cells_per_level = np.prod(ncell, axis=1)
+    level_offset = np.concatenate([[0], np.cumsum(cells_per_level)[:-1]]).astype(np.int64)
+    inv_width = 1.0 / width
+    keys = _kernels.cell_keys(x, level_of, inv_width, ncell, level_offset)
+    order, cell_start = _kernels.counting_sort(keys, int(cells_per_level.sum()))
+    return order, cell_start, (level_of, inv_width, ncell, level_offset, level_rmax)
+
+
+def _as_arrays(x, radius, box, periodic):
+    return (np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(radius, dtype=float),
+            np.asarray(box, dtype=float), np.asarray(periodic, dtype=np.bool_))
 
 
 def spatial_order(x, radius, box, periodic, skin, grid="hierarchical", ratio=2.0):
     """Permutation that sorts spheres by grid level and cell, so that spheres close in
     space are close in memory (the force and search loops then hit the cache)."""
-    keys = _cell_keys(np.ascontiguousarray(x, dtype=float), np.asarray(radius, dtype=float),
-                      np.asarray(box, dtype=float), np.asarray(periodic, dtype=np.bool_), skin,
-                      grid, ratio)[0]
-    return np.argsort(keys, kind="stable")
+    x, radius, box, periodic = _as_arrays(x, radius, box, periodic)
+    return _cell_order(x, radius, box, periodic, skin, grid, ratio)[0]
 
 
 def build(x, radius, box, periodic, skin, grid="hierarchical", ratio=2.0,
@@ -123,49 +152,28 @@ def build(x, radius, box, periodic, skin, grid="hierarchical", ratio=2.0,
         Expected partners found by each sphere's own search (``own_counts`` of a previous
         build, in the current order); saves the counting pass when it suffices.
     """
-    x = np.ascontiguousarray(x, dtype=float)
-    radius = np.ascontiguousarray(radius, dtype=float)
-    box = np.asarray(box, dtype=float)
-    periodic = np.asarray(periodic, dtype=np.bool_)
-    keys, level_of, width, ncell, level_offset, level_rmax = _cell_keys(
+    x, radius, box, periodic = _as_arrays(x, radius, box, periodic)
+    order, cell_start, (level_of, inv_width, ncell, level_offset, level_rmax) = _cell_order(
         x, radius, box, periodic, skin, grid, ratio)
-    order = np.argsort(keys, kind="stable").astype(np.int32)
-    cell_key, first = np.unique(keys[order], return_index=True)
-    cell_start = np.append(first, keys.size).astype(np.int64)
     n = x.shape[0]
     counts = np.zeros(n, dtype=np.int64)
-    total_cells = int(level_offset[-1] + np.prod(ncell[-1]))
-    if total_cells <= max(8 * keys.size, 1 << 20):  # dense table: direct, cache-friendly
-        table_key, bits = cell_key, 0
-        table_slot = np.full(total_cells, -1, dtype=np.int64)
-        table_slot[cell_key] = np.arange(cell_key.size)
-    else:  # sparse: hash table, memory O(occupied cells)
-        table_key, table_slot, bits = _kernels.cell_hash_table(cell_key)
-    args = (x, radius, level_of, width, ncell, level_offset, level_rmax, box, periodic,
-            float(skin), table_key, table_slot, bits, cell_start, order)
+    args = (x, radius, level_of, inv_width, ncell, level_offset, level_rmax, box, periodic,
+            float(skin), cell_start, order, counts)
+    slot_start = np.zeros(n + 1, dtype=np.int64)
     if capacity_hint is not None:
         # one pass into slots sized from the previous build; a second only on overflow
-        capacity = capacity_hint + capacity_hint // 4 + 4
-        slot_start = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(capacity, out=slot_start[1:])
+        np.cumsum(capacity_hint + capacity_hint // 4 + 4, out=slot_start[1:])
         slots = np.empty(slot_start[-1], dtype=np.int32)
-        _kernels.search_levels(*args, counts, slot_start, slots)
-        done = bool(np.all(counts <= capacity))
+        _kernels.search_levels(*args, slot_start, slots)
+        done = bool(np.all(counts <= np.diff(slot_start)))
     else:
-        _kernels.search_levels(*args, counts, np.zeros(1, dtype=np.int64),
-                               np.zeros(0, dtype=np.int32))
+        _kernels.search_levels(*args, slot_start[:1], np.zeros(0, dtype=np.int32))
         done = False
-    if done:
-        start, nbr = _kernels.compact(slots, slot_start, counts)
-    else:
-        start = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(counts, out=start[1:])
-        nbr = np.empty(start[-1], dtype=np.int32)
-        if nbr.size:
-            _kernels.search_levels(*args, counts, start, nbr)
-    own_counts = counts.copy()
-    if len(level_rmax) > 1:
-        start, nbr = _kernels.add_reverse_pairs(start, nbr, level_of)
+    if not done:
+        np.cumsum(counts, out=slot_start[1:])
+        slots = np.empty(slot_start[-1], dtype=np.int32)
+        _kernels.search_levels(*args, slot_start, slots)
+    start, nbr = _kernels.full_lists(slots, slot_start, counts, level_of)
     return NeighbourList(start=start, nbr=nbr, x_build=x.copy(), r_build=radius.copy(),
                          skin=float(skin), n_levels=int(np.count_nonzero(level_rmax)),
-                         own_counts=own_counts)
+                         own_counts=counts)

@@ -49,8 +49,37 @@ def test_levels_follow_sizes(rng):
     r = np.array([1.0, 1.0, 2.5, 5.0, 40.0])
     level_of, width, ncell, level_rmax = neighbours.grid_levels(r, (200.0,) * 3, 0.3)
     assert list(level_of) == sorted(level_of) and level_of[0] == 0
-    assert np.all(width[level_of, 0] >= 2 * r + 0.3)   # each sphere fits its level's cells
+    size = (2 * r.min() + 0.3) * 2.0 ** level_of  # each sphere fits its level's size ...
+    assert np.all(size >= 2 * r + 0.3) and np.all((level_of == 0) | (size / 2 < 2 * r + 0.3))
     assert level_rmax[level_of[-1]] == 40.0
+    # ... and a sparse level has few cells per sphere (at most CELLS_PER_SPHERE, or 1)
+    population = np.bincount(level_of, minlength=len(level_rmax))
+    assert np.all(np.prod(ncell, axis=1) <= np.maximum(1, neighbours.CELLS_PER_SPHERE
+                                                        * population))
+    np.testing.assert_allclose(width * ncell, 200.0)
+
+
+def test_counting_sort_is_a_stable_argsort(rng):
+    keys = rng.integers(0, 50, 1000)
+    order, key_start = _kernels.counting_sort(keys, 60)
+    np.testing.assert_array_equal(order, np.argsort(keys, kind="stable"))
+    np.testing.assert_array_equal(key_start, np.searchsorted(np.sort(keys), np.arange(61)))
+
+
+@pytest.mark.parametrize("walls", [(False, False, False), (True, False, True)])
+def test_spheres_on_cell_boundaries(walls):
+    """Centres exactly on cell faces (and on the periodic seam): rounding in the cell
+    arithmetic must not drop a pair."""
+    box = np.array([12.0, 12.0, 12.0])
+    grid = np.arange(0.0, 12.0, 1.5)
+    x = np.stack(np.meshgrid(grid, grid, grid, indexing="ij"), axis=-1).reshape(-1, 3)
+    r = np.full(len(x), 0.5)
+    r[::7] = 0.05  # two levels
+    periodic = ~np.asarray(walls)
+    for skin in (0.5, 0.55):  # cut-offs exactly at and just past the lattice spacing
+        nl = neighbours.build(x, r, box, periodic, skin)
+        got = [sorted(nl.nbr[nl.start[i]:nl.start[i + 1]].tolist()) for i in range(len(r))]
+        assert got == naive.pairs_within(x, r, box, periodic, skin)
 
 
 def run_forces(x, r, typ, smax, k, req, box, periodic, skin, law=0, attraction=None,
