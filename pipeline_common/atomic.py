@@ -53,13 +53,20 @@ def temporary_owner(temporary, path) -> tuple[str, int] | None:
 
 
 def _process_alive(pid: int) -> bool:
+    """Whether process ``pid`` of this host runs (a zombie, killed but not yet reaped, does not)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:  # exists, owned by someone else
+        pass
+    if not Path("/proc/self").exists():  # no procfs (not Linux): kill() has the last word
         return True
-    return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:  # it ended meanwhile
+        return False
+    return stat.rpartition(")")[2].split()[0] not in ("Z", "X")
 
 
 def stale_temporaries(path) -> list[Path]:

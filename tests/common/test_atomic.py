@@ -84,6 +84,22 @@ def test_temporaries_of_live_writers_and_of_recent_foreign_hosts_are_kept(tmp_pa
         sleeper.wait()
 
 
+def test_temporary_of_a_killed_but_unreaped_writer_is_stale(tmp_path):
+    target = tmp_path / "out.json"
+    zombie = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        zombie.send_signal(signal.SIGKILL)
+        for _ in range(100):  # until the kernel has made it a zombie (not reaped: no wait())
+            if Path(f"/proc/{zombie.pid}/stat").read_text().rpartition(")")[2].split()[0] == "Z":
+                break
+            time.sleep(0.05)
+        left = tmp_path / f".out.json.tmp-{_host()}-{zombie.pid}"
+        left.write_text("partial")
+        assert stale_temporaries(target) == [left]
+    finally:
+        zombie.wait()
+
+
 def test_a_name_with_glob_characters_finds_only_its_own_temporaries(tmp_path):
     target = tmp_path / "run[1].json"
     stale = tmp_path / f".run[1].json.tmp-{_host()}-{_dead_pid()}"

@@ -1,7 +1,9 @@
 """Shared helpers of the fault tests: tiny valid inputs, running a CLI as a user would."""
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +23,31 @@ def run_cli(*args, timeout=120, **extra_env):
     """``python ARGS`` in a subprocess; return the completed process (text output)."""
     return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, env=env(**extra_env), cwd=REPO)
+
+
+def start(*args, cwd=REPO, **popen):
+    """``python ARGS`` started in a session of its own (so that :func:`kill` gets all of it)."""
+    popen = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, **popen}
+    return subprocess.Popen([sys.executable, *map(str, args)], env=env(), cwd=cwd,
+                            start_new_session=True, **popen)
+
+
+def kill(proc):
+    """SIGKILL ``proc`` and everything in its session; wait for it."""
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+
+
+def wait_for(path, proc, timeout=120):
+    """Wait until ``path`` exists, failing if ``proc`` ends first or it takes too long."""
+    t0 = time.monotonic()
+    while not path.exists():
+        if proc.poll() is not None:
+            err = proc.communicate()[1] if proc.stderr is not None else b""
+            raise AssertionError(f"ended before {path.name} appeared: {err[-3000:]!r}")
+        assert time.monotonic() - t0 < timeout, f"{path.name} did not appear"
+        time.sleep(0.02)
 
 
 def write_packing(path, center=None, radius=None, box=(20.0, 20.0, 20.0)):

@@ -1,10 +1,6 @@
 """SIGKILL at a random moment: no partial output that looks finished; a rerun gives the
 uninterrupted result (LBM: resumed from its checkpoint, k identical bit for bit)."""
 import json
-import os
-import signal
-import subprocess
-import sys
 import time
 
 import h5py
@@ -12,26 +8,9 @@ import hdf5plugin  # noqa: F401  (the images are LZ4-compressed)
 import numpy as np
 import pytest
 
-from .conftest import REPO, env, run_cli, write_packing
+from pipeline_common.atomic import temporary_owner
 
-
-def _start(*args):
-    return subprocess.Popen([sys.executable, *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, env=env(), cwd=REPO, start_new_session=True)
-
-
-def _kill(proc):
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=30)
-    assert proc.returncode == -signal.SIGKILL
-
-
-def _wait_for(path, proc, timeout=120):
-    t0 = time.monotonic()
-    while not path.exists():
-        assert proc.poll() is None, f"ended before {path.name} appeared: {proc.communicate()[1][-3000:]!r}"
-        assert time.monotonic() - t0 < timeout, f"{path.name} did not appear"
-        time.sleep(0.02)
+from .conftest import kill, run_cli, start, wait_for, write_packing
 
 
 def _leftovers(folder, finished):
@@ -68,12 +47,12 @@ def _lbm(tmp_path, max_steps, seed, n=16):
     out.mkdir()
     ckpt = tmp_path / "ckpt.h5"
     args = ["-m", "lbm", image, "--axis", "x", "--config", study, "-o", out / "p.json", "--checkpoint", ckpt]
-    proc = _start(*args)
-    _wait_for(ckpt, proc)
+    proc = start(*args)
+    wait_for(ckpt, proc)
     time.sleep(np.random.default_rng(seed).uniform(0.0, 0.3))
     if proc.poll() is not None:
         pytest.skip("the run finished before the kill (machine too fast for this size)")
-    _kill(proc)
+    kill(proc)
     _leftovers(out, "p.json")
     with h5py.File(ckpt, "r"):  # the checkpoint on disk is complete (written atomically)
         pass
@@ -108,7 +87,7 @@ def _voxelize(tmp_path, seed, h):
     out = tmp_path / "killed"
     out.mkdir()
     args = ["-m", "voxelize", packing, "--voxel-size", h, "-o", out / "image.h5", "--quiet"]
-    proc = _start(*args)
+    proc = start(*args)
     # wait until the temporary file exists (the writer has started), then a random moment
     t0 = time.monotonic()
     while not any(out.iterdir()):
@@ -118,11 +97,15 @@ def _voxelize(tmp_path, seed, h):
     time.sleep(np.random.default_rng(seed).uniform(0.0, 0.5))
     if proc.poll() is not None:
         pytest.skip("voxelize finished before the kill (machine too fast for this size)")
-    _kill(proc)
+    kill(proc)
     left = _leftovers(out, "image.h5")
     assert left, "the temporary file should still be there (it was seen before the kill)"
+    for name in left:  # each temporary names the killed writer's host and pid
+        assert temporary_owner(out / name, out / "image.h5")[1] == proc.pid
     rerun = run_cli(*args)
     assert rerun.returncode == 0, rerun.stderr
+    assert not [p.name for p in out.iterdir() if ".tmp-" in p.name]  # the rerun removed them
+    assert f"removed {out / left[0]}: temporary file of a killed earlier write" in rerun.stderr
     with h5py.File(ref / "image.h5", "r") as a, h5py.File(out / "image.h5", "r") as b:
         np.testing.assert_array_equal(a["image"][()], b["image"][()])
         for key in ("solid_fraction_voxels", "solid_fraction_continuum", "voxel_size", "source"):

@@ -217,7 +217,13 @@ validate(config, SCHEMA)  # fills the schema defaults into config
 
 STUDY = config["study"]
 VARIANTS = expand_variants(config)
-STAGE_SECTIONS = {stage: resolve_stage_section(stage, config[stage])
+# Defaults the workflow sets where a study leaves a stage key out (the CLIs' own defaults
+# differ): the LBM checkpoints every LBM_CHECKPOINT_EVERY steps, so a killed permeability job
+# resumes (docs/faults.md).
+LBM_CHECKPOINT_EVERY = 1000
+WORKFLOW_STAGE_DEFAULTS = {"lbm": {"checkpoint_every": LBM_CHECKPOINT_EVERY}}
+STAGE_SECTIONS = {stage: resolve_stage_section(
+                      stage, {**WORKFLOW_STAGE_DEFAULTS.get(stage, {}), **config[stage]})
                   for stage in ("voxelize", "analysis", "lbm")}
 
 
@@ -277,6 +283,22 @@ wildcard_constraints:
 def script(name):
     """Path of a glue script in workflow/scripts/, for shell commands."""
     return str(Path(workflow.basedir) / "workflow" / "scripts" / name)
+
+
+CHECKPOINTS = "checkpoints"
+
+
+def checkpoint_file(job):
+    """Where one job keeps its checkpoint: a folder of its own under checkpoints/, not a
+    Snakemake output (those are deleted when a job fails; the checkpoint must outlive that).
+    ``job`` is a format string of the job's wildcards, e.g. ``{study}/{variant}/pack``."""
+    return lambda wildcards: f"{CHECKPOINTS}/{job.format(**wildcards)}/checkpoint.h5"
+
+
+def resumable(checkpoint_param="ckpt"):
+    """The prefix of a shell command run with checkpoint and resume (scripts/resumable.py)."""
+    return (f"python {script('resumable.py')} {{params.{checkpoint_param}}} "
+            f"--keep-root {CHECKPOINTS} --")
 
 
 def mpi_cores(rule):

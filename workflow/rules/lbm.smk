@@ -3,7 +3,9 @@
 
 rule permeability:
     """Darcy permeability along one axis (k in lattice units, m² and darcy), tortuosity;
-    `tasks` MPI ranks (slabs along the flow axis) of threads_per_task numba threads each."""
+    `tasks` MPI ranks (slabs along the flow axis) of threads_per_task numba threads each.
+    Checkpoints every lbm.checkpoint_every steps; a rerun of a killed job resumes (a checkpoint
+    of other settings is refused and the run starts afresh, saying so)."""
     input:
         image=flow_image,
         config="results/{study}/config/lbm.yaml",
@@ -23,7 +25,8 @@ rule permeability:
     params:
         numba_threads=lambda wildcards, threads, resources: numba_threads_per_rank(
             "lbm", threads, resources.tasks),
+        ckpt=checkpoint_file("{study}/{variant}/h{resolution}/permeability_{axis}"),
     shell:
-        "NUMBA_NUM_THREADS={params.numba_threads} "
+        "NUMBA_NUM_THREADS={params.numba_threads} " + resumable() + " "
         "{resources.mpi} -n {resources.tasks} python -m mpi4py -m lbm {input.image} "
         "--axis {wildcards.axis} --config {input.config} -o {output} > {log} 2>&1"
