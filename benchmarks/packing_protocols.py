@@ -1,0 +1,209 @@
+"""Protocol examples: run each, measure its structure beside the uncorrelated baseline, draw it.
+
+For every example in ``config/examples/`` (``clogging``, ``sedimentation``, ``compaction``,
+``multiscale``) this runs ``packing.run`` on the file as shipped (``--scale`` multiplies every
+sphere count and the box volume, at constant density), computes
+``packing.structure.structure_report`` beside its baseline (``uncorrelated_placement``), prints
+one JSON object and writes ``docs/img/protocol_<example>.png``: a voxelized slice through the
+packing (coloured by type) beside the metric that shows what the protocol does:
+
+- clogging: the fines' gap to the nearest grain surface (over the fine radius), packing vs
+  fines placed uniformly in the pore space of the same frozen grains, with the fraction within
+  0.1 fine radii;
+- sedimentation: the solid-fraction profile along gravity, packing vs the same spheres placed
+  uniformly between the walls;
+- compaction: the solid fraction against the step over all stages, with the target;
+- multiscale: the grain–fine g(r) of the scaled surface gap, packing vs the baseline.
+
+Usage::
+
+    python benchmarks/packing_protocols.py [--examples clogging ...] [--scale 1] \
+        [--out benchmarks/out/protocols] [--img docs/img]
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+
+import packing  # noqa: E402
+from packing import structure  # noqa: E402
+from pipeline_common import versions, write_json_atomic  # noqa: E402
+from voxelize import voxelize  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLES = ("clogging", "sedimentation", "compaction", "multiscale")
+TYPE_COLOURS = ("#c8a165", "#4f7fbf", "#b5523b", "#5e9e5a", "#8a6bb0", "#d0b23a")
+
+
+def scaled_section(section: dict, scale: float) -> dict:
+    """The packing section with every sphere count times ``scale`` and the box edges times
+    ``scale^(1/3)`` (constant number density)."""
+    section = copy.deepcopy(section)
+    if scale == 1:
+        return section
+    section["box"] = [edge * scale ** (1 / 3) for edge in section["box"]]
+    for spec in section.get("types", {}).values():
+        if "count" in spec:
+            spec["count"] = max(1, round(spec["count"] * scale))
+    for stage in section.get("protocol", []):
+        batches = stage.get("insert")
+        if isinstance(batches, dict):
+            for batch in batches.values():
+                if isinstance(batch, dict) and "count" in batch:
+                    batch["count"] = max(1, round(batch["count"] * scale))
+    return section
+
+
+def gravity_axis(p) -> int:
+    """The axis gravity pulls along in some stage (else the first walled axis, else z)."""
+    for stage in p.config.get("protocol", []):
+        g = np.asarray(stage.get("gravity", [0, 0, 0]), dtype=float)
+        if np.any(g):
+            return int(np.argmax(np.abs(g)))
+    walled = np.flatnonzero(~np.asarray(p.periodic))
+    return int(walled[0]) if walled.size else 2
+
+
+def draw_slice(ax, p, normal: int) -> None:
+    """A one-voxel slab through the box middle, perpendicular to ``normal``, coloured by type
+    (0 pore, white)."""
+    box = np.asarray(p.box, dtype=float)
+    h = max(p.radius.min() / 2.0, box.max() / 500.0)
+    lo, hi = np.zeros(3), box.copy()
+    lo[normal], hi[normal] = 0.5 * box[normal] - 0.5 * h, 0.5 * box[normal] + 0.5 * h
+    labels = voxelize(p.center, p.radius, box, h, types=p.type, periodic=p.periodic,
+                      region=np.concatenate([lo, hi]))
+    image = np.squeeze(labels, axis=normal).T  # rows: second in-plane axis, upward
+    colours = ["white"] + [TYPE_COLOURS[t % len(TYPE_COLOURS)] for t in range(len(p.type_names))]
+    cmap = matplotlib.colors.ListedColormap(colours)
+    u, v = [a for a in range(3) if a != normal]
+    ax.imshow(image, origin="lower", cmap=cmap, vmin=-0.5, vmax=len(colours) - 0.5,
+              extent=(0, box[u], 0, box[v]), interpolation="nearest")
+    for t, name in enumerate(p.type_names):
+        ax.plot([], [], "s", color=colours[t + 1], label=f"{name} ({np.count_nonzero(p.type == t)})")
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    ax.set_xlabel(f"{structure.AXES[u]} (µm)")
+    ax.set_ylabel(f"{structure.AXES[v]} (µm)")
+    ax.set_title(f"slice {structure.AXES[normal]} = {0.5 * box[normal]:.0f} µm, h = {h:.2g} µm",
+                 fontsize=9)
+
+
+def solid_fraction_history(ax, p) -> None:
+    """Σ V_i / V_box against the step over every stage (per-stage steps laid end to end),
+    with any compaction target."""
+    offset = 0.0
+    for index, (stage, hist) in enumerate(p.history.items()):
+        if "solid_fraction" not in hist:
+            continue
+        steps = offset + np.asarray(hist["step"], dtype=float)
+        ax.plot(steps, hist["solid_fraction"], color=f"C{index}", label=stage)
+        if index:
+            ax.axvline(offset, color="0.7", lw=0.8)
+        offset = steps[-1] if steps.size else offset
+    for stage in p.config.get("protocol", []):
+        target = (stage.get("compaction") or {}).get("target_solid_fraction")
+        if target is not None:
+            ax.axhline(target, color="C3", ls=":", label=f"target {target:g}")
+    ax.set_xlabel("step (stages end to end)")
+    ax.set_ylabel("solid fraction Σ V_i / V_box")
+    ax.legend(fontsize=8)
+
+
+def pair_of(report, small_first=True) -> str:
+    """"a.b" of the type with the smallest and the one with the largest mean radius."""
+    names = sorted((n for n in report["type_names"].split(",") if f"n.{n}" in report),
+                   key=lambda n: report[f"mean_radius.{n}"])
+    return f"{names[0]}.{names[-1]}" if small_first else f"{names[-1]}.{names[0]}"
+
+
+def figure(example, p, report, path) -> None:
+    """Slice of the packing beside the example's metric (and its baseline)."""
+    panels = {"compaction": 3}.get(example, 2)
+    fig, axes = plt.subplots(1, panels, figsize=(4.6 * panels, 4.2), constrained_layout=True,
+                             gridspec_kw={"width_ratios": [1.0] + [1.25] * (panels - 1)})
+    axis = gravity_axis(p)
+    draw_slice(axes[0], p, normal=1 if example == "sedimentation" else 2)
+    if example == "clogging":
+        structure.plot_gap_distribution(axes[1], report, pair_of(report))
+    elif example == "sedimentation":
+        structure.plot_profile(axes[1], report, structure.AXES[axis])
+        axes[1].set_xlabel(f"height {structure.AXES[axis]} (µm), gravity along it")
+    elif example == "compaction":
+        solid_fraction_history(axes[1], p)
+        structure.plot_coordination(axes[2], report)
+    else:
+        structure.plot_rdf(axes[1], report, pair_of(report, small_first=False), "gap")
+    fig.suptitle(f"{example}: {p.n} spheres, box {' x '.join(f'{b:.0f}' for b in p.box)} µm",
+                 fontsize=11)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run_example(example, args) -> dict:
+    config_path = args.examples_dir / f"{example}.yaml"
+    if not config_path.exists():
+        return {"example": example, "missing": str(config_path)}
+    section = yaml.safe_load(config_path.read_text())["packing"]
+    section = scaled_section(section, args.scale)
+    start = time.perf_counter()
+    p = packing.run(section)
+    pack_seconds = time.perf_counter() - start
+    packing.write(p, args.out / f"{example}.h5")
+    # sedimentation and compaction: the baseline is every sphere placed uniformly;
+    # clogging and multiscale: the fines uniformly in the pore space of the same grains
+    baseline_types = (list(p.type_names) if example in ("sedimentation", "compaction")
+                      else None)
+    start = time.perf_counter()
+    report = structure.structure_report(p, baseline_types=baseline_types, seed=args.seed)
+    metric_seconds = time.perf_counter() - start
+    image = args.img / f"protocol_{example}.png"
+    figure(example, p, report, image)
+    run = p.config.get("run", {})
+    return {"example": example, "config": str(config_path),
+            "scale": args.scale, "n": p.n, "box": [float(b) for b in p.box],
+            "steps": p.steps, "converged": p.converged,
+            "stages": [{k: s.get(k) for k in ("name", "steps", "termination")}
+                       for s in run.get("stages", [])],
+            "pack_seconds": round(pack_seconds, 2), "metric_seconds": round(metric_seconds, 2),
+            "figure": str(image.relative_to(REPO)) if image.is_relative_to(REPO) else str(image),
+            "figure_bytes": image.stat().st_size,
+            "metrics": structure.report_scalars(report)}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--examples", nargs="+", choices=EXAMPLES, default=list(EXAMPLES))
+    parser.add_argument("--examples-dir", type=Path, default=REPO / "config" / "examples")
+    parser.add_argument("--scale", type=float, default=1.0,
+                        help="multiply sphere counts and box volume (default 1: as shipped)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the baseline placement")
+    parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "out" / "protocols")
+    parser.add_argument("--img", type=Path, default=REPO / "docs" / "img")
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    args.img.mkdir(parents=True, exist_ok=True)
+    results = []
+    for example in args.examples:
+        results.append(run_example(example, args))
+        print(f"{example}: done", file=sys.stderr, flush=True)
+    output = {"benchmark": "packing_protocols", "machine": "shared 2-core machine (contended)",
+              "versions": versions(), "results": results}
+    write_json_atomic(output, args.out / "results.json")
+    print(json.dumps(output, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
