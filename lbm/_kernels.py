@@ -8,6 +8,15 @@ would come from a solid cell is read from the cell's own opposite slot).
 
 Cells are processed in blocks of ``BLOCK`` so that the collision of a block works on
 a small scratch array that stays in the first-level cache.
+
+Interpolated bounce-back (``lbm.walls``) corrects, after the gather, each population
+that came back from a wall: ``f_r ← κ₁ f_r + κ₀ f_q + κ₋₁ f*_r(saved)`` with ``q = opp(r)``
+the direction towards the wall. ``f_r`` holds the halfway value ``f*_q(x)``, ``f_q``
+the population streamed in from ``x − c_q`` and the saved value is the cell's own
+post-collision ``f*_r(x)`` of the previous step, which each kernel stores after the
+collision. All three belong to the cell itself, so the correction fits the in-place
+AA pattern without races. Links are sorted by cell and indexed per block
+(``link_start``); with no links the kernels are plain halfway bounce-back.
 """
 from __future__ import annotations
 
@@ -116,6 +125,23 @@ def _collide_matrix(blk, m, amat, bmat, fx, fy, fz):
             b = bmat[q, r]
             for j in range(m):
                 blk[q, j] += a * neq[r, j] + b * src[r, j]
+
+
+@njit(cache=True, inline="always")
+def _correct_wall_populations(blk, start, first, stop, link_cell, link_pop, link_coef, saved):
+    """Interpolated bounce-back on the gathered block ``blk`` (rows q, columns cells)."""
+    for l in range(first, stop):
+        j = link_cell[l] - start
+        r = link_pop[l]
+        blk[r, j] = (link_coef[l, 0] * blk[r, j] + link_coef[l, 1] * blk[_OPP[r], j]
+                     + link_coef[l, 2] * saved[l])
+
+
+@njit(cache=True, inline="always")
+def _save_wall_populations(out, start, first, stop, link_cell, link_pop, saved):
+    """Keep each wall cell's post-collision population leaving the wall, ``f*_r(x)``."""
+    for l in range(first, stop):
+        saved[l] = out[link_pop[l], link_cell[l] - start]
 
 
 CHUNK = 64        # blocks per parallel work item: its scratch is allocated once
@@ -239,7 +265,8 @@ def _collide(blk, m, kind, omega_plus, omega_minus, amat, bmat, fx, fy, fz):
 
 
 @njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
-def aa_even_step(f, n_cells, kind, coef, amat, bmat, fx, fy, fz):
+def aa_even_step(f, n_cells, kind, coef, amat, bmat, fx, fy, fz, link_start, link_cell,
+                 link_pop, link_coef, saved):
     """AA pattern, even step: collide every cell in place, storing ``f*_q`` in slot opp(q).
 
     Parameters
@@ -252,6 +279,8 @@ def aa_even_step(f, n_cells, kind, coef, amat, bmat, fx, fy, fz):
         ``amat, bmat`` (matrix collision, see ``lbm.lattice``).
     fx, fy, fz : float
         Body-force density, the same in every cell.
+    link_start, link_cell, link_pop, link_coef, saved : wall links of interpolated
+        bounce-back (see the module notes); ``link_start`` has one entry per block + 1.
     """
     n_blocks = (n_cells + BLOCK - 1) // BLOCK
     n_chunks = (n_blocks + CHUNK - 1) // CHUNK
@@ -266,11 +295,14 @@ def aa_even_step(f, n_cells, kind, coef, amat, bmat, fx, fy, fz):
                 base = q * n_cells + start
                 for j in range(m):
                     blk[q, j] = f[base + j]
+            first, stop = link_start[b], link_start[b + 1]
+            _correct_wall_populations(blk, start, first, stop, link_cell, link_pop, link_coef, saved)
             if kind == KIND_TRT:
                 _collide_trt_fast(buf, m, coef)
             else:
                 _collide_matrix(blk, m, amat, bmat, fx, fy, fz)
                 out[:, :m] = blk[:, :m]
+            _save_wall_populations(out, start, first, stop, link_cell, link_pop, saved)
             for q in range(19):
                 base = _OPP[q] * n_cells + start
                 for j in range(m):
@@ -278,12 +310,14 @@ def aa_even_step(f, n_cells, kind, coef, amat, bmat, fx, fy, fz):
 
 
 @njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
-def aa_odd_step(f, table, n_cells, kind, coef, amat, bmat, fx, fy, fz):
+def aa_odd_step(f, table, n_cells, kind, coef, amat, bmat, fx, fy, fz, link_start, link_cell,
+                link_pop, link_coef, saved):
     """AA pattern, odd step: gather from the neighbours, collide, scatter back in place.
 
     ``table[q, c]`` is where population q of cell c is read (``opp(q)`` slot of the
     upstream cell, or its own ``q`` slot behind a wall); population q after collision
     is written to ``table[opp(q), c]``. Both sets coincide, so cells never race.
+    Other arguments as for :func:`aa_even_step`.
     """
     n_blocks = (n_cells + BLOCK - 1) // BLOCK
     n_chunks = (n_blocks + CHUNK - 1) // CHUNK
@@ -299,11 +333,14 @@ def aa_odd_step(f, table, n_cells, kind, coef, amat, bmat, fx, fy, fz):
             for q in range(1, 19):
                 for j in range(m):
                     blk[q, j] = f[table[q, start + j]]
+            first, stop = link_start[b], link_start[b + 1]
+            _correct_wall_populations(blk, start, first, stop, link_cell, link_pop, link_coef, saved)
             if kind == KIND_TRT:
                 _collide_trt_fast(buf, m, coef)
             else:
                 _collide_matrix(blk, m, amat, bmat, fx, fy, fz)
                 out[:, :m] = blk[:, :m]
+            _save_wall_populations(out, start, first, stop, link_cell, link_pop, saved)
             for j in range(m):
                 f[start + j] = out[0, j]
             for q in range(1, 19):
@@ -314,12 +351,13 @@ def aa_odd_step(f, table, n_cells, kind, coef, amat, bmat, fx, fy, fz):
 
 @njit(cache=True, parallel=True)
 def pull_step(f_src, f_dst, table, n_update, n_stored, kind, omega_plus, omega_minus,
-              amat, bmat, fx, fy, fz):
+              amat, bmat, fx, fy, fz, link_start, link_cell, link_pop, link_coef, saved):
     """Two-lattice pull step for the first ``n_update`` cells: gather, collide, store.
 
     ``f_src`` holds post-collision populations of ``n_stored`` cells (the updated cells
     followed by ghost cells, if any); ``table[q, c]`` is where population q of cell c
     is read from (slot q of the upstream cell, or slot opp(q) of c behind a wall).
+    Wall links as for :func:`aa_even_step`.
     """
     n_blocks = (n_update + BLOCK - 1) // BLOCK
     for b in prange(n_blocks):
@@ -331,7 +369,10 @@ def pull_step(f_src, f_dst, table, n_update, n_stored, kind, omega_plus, omega_m
         for q in range(1, 19):
             for j in range(m):
                 blk[q, j] = f_src[table[q, start + j]]
+        first, stop = link_start[b], link_start[b + 1]
+        _correct_wall_populations(blk, start, first, stop, link_cell, link_pop, link_coef, saved)
         _collide(blk, m, kind, omega_plus, omega_minus, amat, bmat, fx, fy, fz)
+        _save_wall_populations(blk, start, first, stop, link_cell, link_pop, saved)
         for q in range(19):
             base = q * n_stored + start
             for j in range(m):
@@ -381,3 +422,47 @@ def natural_moments(f, table, use_table, n_update, n_stored, rho, jx, jy, jz):
         jx[c] = mx
         jy[c] = my
         jz[c] = mz
+
+
+@njit(cache=True, parallel=True)
+def first_sphere_hits(points, directions, cx, cy, cz, radius, origin, n_points, bin_edge,
+                      n_bins, bin_start, bin_items):
+    """Smallest t ∈ (0, 1] at which ``points + t directions`` enters a sphere, else NaN.
+
+    The spheres are binned (``voxelize._kernels.bin_into_cells``) on grid points
+    ``origin + idx + ½`` (``n_points`` per axis, ``bin_edge`` per bin), each widened so
+    that every segment starting at a point of its bins and able to hit it sees it.
+    """
+    n = points.shape[0]
+    out = np.empty(n)
+    for i in prange(n):
+        px = points[i, 0]
+        py = points[i, 1]
+        pz = points[i, 2]
+        dx = directions[i, 0]
+        dy = directions[i, 1]
+        dz = directions[i, 2]
+        cell = 0
+        for a in range(3):
+            idx = int(np.floor(points[i, a] - origin[a]))
+            idx = min(max(idx, 0), n_points[a] - 1)
+            cell = cell * n_bins[a] + idx // bin_edge[a]
+        a2 = dx * dx + dy * dy + dz * dz
+        best = np.inf
+        for k in range(bin_start[cell], bin_start[cell + 1]):
+            s = bin_items[k]
+            ox = px - cx[s]
+            oy = py - cy[s]
+            oz = pz - cz[s]
+            b = ox * dx + oy * dy + oz * dz
+            c = ox * ox + oy * oy + oz * oz - radius[s] * radius[s]
+            disc = b * b - a2 * c
+            if disc < 0.0:
+                continue
+            t = (-b - np.sqrt(disc)) / a2
+            if c <= 0.0:
+                t = 0.0  # the point lies in the sphere: the wall is at the start
+            if t < best and t <= 1.0 and (t > 0.0 or c <= 0.0):
+                best = t
+        out[i] = best if best <= 1.0 else np.nan
+    return out

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pipeline_common import ConfigError, known_keys_only, read_study_section
 
 from .lattice import COLLISIONS
+from .walls import BOUNCE_BACKS
 
 AXES = ("x", "y", "z")
 PRECISIONS = ("float64", "float32")
@@ -64,6 +65,13 @@ class LBMConfig:
         image followed by its mirror image, then periodic: for non-periodic samples),
         "pressure" (fluid buffer layers and fixed-density inlet/outlet planes, no body
         force) or "auto" ("periodic" for periodic images, else "mirror").
+    bounce_back : str
+        No-slip treatment at solid voxels: "halfway" (default; the wall midway between
+        a fluid and a solid voxel centre), or interpolated bounce-back at the exact
+        wall position, "cli" (Ginzburg's central linear interpolation) or "bouzidi"
+        (Bouzidi et al. linear interpolation); these need the sphere list or a
+        wall-distance function (``lbm.permeability(spheres=..., wall_distance=...)``,
+        CLI ``--packing``).
     side_walls : "auto" or bool
         Close the faces parallel to the flow with one solid layer; "auto": for
         non-periodic images.
@@ -97,6 +105,7 @@ class LBMConfig:
     force: object = "auto"
     target_velocity: float = 1.0e-3
     boundary: str = "auto"
+    bounce_back: str = "halfway"
     side_walls: object = "auto"
     buffer_layers: int = 4
     pressure_drop: object = "auto"
@@ -132,6 +141,7 @@ class LBMConfig:
         if self.target_velocity >= 0.1:
             raise ConfigError(k + "target_velocity", self.target_velocity, "a number in (0, 0.1)")
         _choice(k + "boundary", self.boundary, BOUNDARIES)
+        _choice(k + "bounce_back", self.bounce_back, BOUNCE_BACKS)
         if self.side_walls != "auto" and not isinstance(self.side_walls, bool):
             raise ConfigError(k + "side_walls", self.side_walls, "'auto', true or false")
         _integer(k + "buffer_layers", self.buffer_layers, 2)

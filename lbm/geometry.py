@@ -38,6 +38,12 @@ def simple_cubic_cell(cell: int, radius: float) -> np.ndarray:
     return x**2 + y**2 + z**2 <= radius**2
 
 
+def simple_cubic_spheres(cell: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """The sphere of :func:`simple_cubic_cell` as (centres (1, 3), radii (1,)) in voxel
+    units (voxel i spans [i, i + 1)), for ``lbm.permeability(spheres=...)``."""
+    return np.full((1, 3), cell / 2.0), np.array([float(radius)])
+
+
 def zick_homsy_permeability(cell: float, radius: float, solid_fraction: float) -> float:
     """k = L³ / (6 π a K) for a simple-cubic array with the tabulated drag K."""
     drag = ZICK_HOMSY_SIMPLE_CUBIC[solid_fraction]

@@ -10,6 +10,7 @@
 Checkpoint (``*.h5``)::
 
     /state (19, n_fluid) populations in global fluid-cell order, as the scheme stores them
+    /wall_links (n_links,) saved population of each wall link (interpolated bounce-back)
     /history (n, 2) step, flux
     attrs: format "lbm-checkpoint/1", steps, fingerprint (geometry and settings)
 """
@@ -26,15 +27,16 @@ from pipeline_common import InputFileError, atomic_path, open_hdf5, versions
 
 FLOW_FORMAT = "flow.h5/1"
 CHECKPOINT_FORMAT = "lbm-checkpoint/1"
+#: The settings that fix what a checkpointed state means.
+FINGERPRINT_KEYS = ("collision", "magic", "tau", "precision", "streaming", "boundary", "side_walls",
+                    "force", "pressure_drop", "bounce_back", "wall_links")
 
 
 def geometry_fingerprint(solid: np.ndarray, settings: dict) -> str:
     """Hash of the simulated grid and the settings that fix the state's meaning."""
     digest = hashlib.sha256(np.packbits(solid).tobytes())
     digest.update(repr(solid.shape).encode())
-    keys = ("collision", "magic", "tau", "precision", "streaming", "boundary", "side_walls",
-            "force", "pressure_drop")
-    digest.update(json.dumps({k: settings[k] for k in keys}, sort_keys=True).encode())
+    digest.update(json.dumps({k: settings[k] for k in FINGERPRINT_KEYS}, sort_keys=True).encode())
     return digest.hexdigest()
 
 
@@ -68,31 +70,37 @@ def read_flow(path) -> tuple[np.ndarray, dict]:
 
 @dataclass(frozen=True)
 class Checkpoint:
-    """A saved state: populations of all fluid cells in global order, steps, history."""
+    """A saved state: populations of all fluid cells in global order, steps, history,
+    and the saved populations of the wall links (empty for halfway bounce-back)."""
 
     state: np.ndarray
     steps: int
     history: np.ndarray
+    wall_links: np.ndarray
 
-    def state_for(self, n_update: int, slabs) -> np.ndarray:
-        """The columns of this rank (all of them on one rank)."""
+    @staticmethod
+    def columns_for(values: np.ndarray, count: int, slabs) -> np.ndarray:
+        """This rank's ``count`` entries (last axis) of ``values`` stored in rank order
+        (all of them on one rank)."""
         if slabs is None:
-            return self.state
-        counts = slabs.comm.allgather(n_update)
+            return values
+        counts = slabs.comm.allgather(count)
         start = sum(counts[: slabs.rank])
-        return self.state[:, start:start + n_update]
+        return values[..., start:start + count]
 
 
 def write_checkpoint(path, state, history, fingerprint: str, comm=None) -> None:
     """Gather the state to rank 0 and write it atomically."""
-    raw = state.raw_state()
+    raw, links = state.raw_state(), state.saved
     if comm is not None and comm.Get_size() > 1:
-        parts = comm.gather(raw, root=0)
+        parts = comm.gather((raw, links), root=0)
         if comm.Get_rank() != 0:
             return
-        raw = np.concatenate(parts, axis=1)
+        raw = np.concatenate([p[0] for p in parts], axis=1)
+        links = np.concatenate([p[1] for p in parts])
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         f.create_dataset("state", data=raw)
+        f.create_dataset("wall_links", data=links)
         f.create_dataset("history", data=np.asarray(history, dtype=float).reshape(-1, 2))
         f.attrs["format"] = CHECKPOINT_FORMAT
         f.attrs["steps"] = int(state.steps)
@@ -109,6 +117,6 @@ def read_checkpoint(path, fingerprint: str, comm=None) -> Checkpoint:
                                        "resume with the same ones")
         try:
             return Checkpoint(state=f["state"][()], steps=int(f.attrs["steps"]),
-                              history=f["history"][()])
+                              history=f["history"][()], wall_links=f["wall_links"][()])
         except (KeyError, OSError) as exc:
             raise InputFileError(path, f"is incomplete ({exc})") from exc

@@ -7,7 +7,8 @@ from pipeline_common import check_memory
 
 from . import _kernels
 from .domain import SparseDomain
-from .lattice import Q, VELOCITIES, WEIGHTS, collision_matrices, trt_rates
+from .lattice import OPPOSITE, Q, VELOCITIES, WEIGHTS, collision_matrices, trt_rates
+from .walls import WallLinks
 
 # Populations crossing a slab face along axis 0: +x ones enter from the lower face.
 CROSS_UP = np.flatnonzero(VELOCITIES[:, 0] == 1)
@@ -35,6 +36,9 @@ class LatticeState:
     boundary : callable, optional
         ``boundary(f)`` overwrites boundary cells of a post-collision array after each
         step (pressure inlet/outlet; two-lattice only).
+    links : lbm.walls.WallLinks, optional
+        Wall links corrected by interpolated bounce-back (none: halfway everywhere).
+        Each link keeps one saved population, part of the state.
 
     Notes
     -----
@@ -45,7 +49,7 @@ class LatticeState:
     """
 
     def __init__(self, domain: SparseDomain, scheme, dtype, collision, tau, magic, force,
-                 halo=None, boundary=None):
+                 halo=None, boundary=None, links: WallLinks | None = None):
         if scheme == "aa" and (halo is not None or boundary is not None):
             raise ValueError("the AA scheme supports neither ghost cells nor pressure boundaries")
         self.domain = domain
@@ -68,17 +72,22 @@ class LatticeState:
                                               self.dtype)
         self.halo = halo
         self.boundary = boundary
+        self.links = links if links is not None else WallLinks.none()
+        self.saved = np.zeros(self.links.size, dtype=self.dtype)
+        self._link_args = (self.links.block_start(self.n_update), self.links.cell,
+                           self.links.population, self.links.coef, self.saved)
         self.steps = 0
 
     def _args(self):
         fx, fy, fz = self.force
-        return (self.kind, self.omega_plus, self.omega_minus, self.amat, self.bmat, fx, fy, fz)
+        return (self.kind, self.omega_plus, self.omega_minus, self.amat, self.bmat, fx, fy, fz,
+                *self._link_args)
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` time steps (even for the AA scheme if the state is to be read)."""
         args = self._args()
         fx, fy, fz = self.force
-        aa_args = (self.kind, self.coef, self.amat, self.bmat, fx, fy, fz)
+        aa_args = (self.kind, self.coef, self.amat, self.bmat, fx, fy, fz, *self._link_args)
         for _ in range(n):
             if self.scheme == "aa":
                 if self.steps % 2 == 0:
@@ -118,24 +127,53 @@ class LatticeState:
         n = self.n_update
         rho = np.empty(n)
         momentum = np.empty((3, n))
-        use_table = self.scheme == "two-lattice" or self.steps % 2 == 1
-        _kernels.natural_moments(self.f, self.table, use_table, n, self.n_stored, rho,
+        _kernels.natural_moments(self.f, self.table, self._use_table(), n, self.n_stored, rho,
                                  momentum[0], momentum[1], momentum[2])
+        if self.links.size:
+            change = self._wall_values() - self._natural(self.links.population, self.links.cell)
+            np.add.at(rho, self.links.cell, change)
+            for a in range(3):
+                np.add.at(momentum[a], self.links.cell, VELOCITIES[self.links.population, a] * change)
         rho += 1.0
         momentum += 0.5 * self.force[:, None]
         return rho, momentum
 
+    def _use_table(self) -> bool:
+        """Whether the natural populations are read through the table now."""
+        return self.scheme == "two-lattice" or self.steps % 2 == 1
+
+    def _natural(self, population, cell) -> np.ndarray:
+        """Stored natural values of populations ``population`` of cells ``cell`` (before
+        the wall correction), float64."""
+        flat = (self.table[population, cell] if self._use_table()
+                else population * self.n_stored + cell)
+        return self.f[flat].astype(np.float64)
+
+    def _wall_values(self) -> np.ndarray:
+        """The wall populations after interpolated bounce-back, as the next step sees them."""
+        links = self.links
+        coef = links.coef
+        return (coef[:, 0] * self._natural(links.population, links.cell)
+                + coef[:, 1] * self._natural(OPPOSITE[links.population], links.cell)
+                + coef[:, 2] * self.saved.astype(np.float64))
+
     def populations(self) -> np.ndarray:
         """Natural post-streaming populations f_q − w_q of the updated cells, (19, n_update)."""
         if self.scheme == "aa" and self.steps % 2 == 0:
-            return self.f2d[:, : self.n_update].copy()
-        out = np.empty((Q, self.n_update), dtype=self.dtype)
-        _kernels.gather(self.f, self.table, self.n_update, self.n_stored, out)
+            out = self.f2d[:, : self.n_update].copy()
+        else:
+            out = np.empty((Q, self.n_update), dtype=self.dtype)
+            _kernels.gather(self.f, self.table, self.n_update, self.n_stored, out)
+        if self.links.size:
+            out[self.links.population, self.links.cell] = self._wall_values()
         return out
 
     def set_populations(self, values: np.ndarray) -> None:
-        """Set the natural post-streaming populations (one rank only for two-lattice)."""
+        """Set the natural post-streaming populations (one rank only for two-lattice;
+        halfway bounce-back only, as wall links keep a state of their own)."""
         self._require_readable()
+        if self.links.size:
+            raise RuntimeError("setting populations is not supported with interpolated bounce-back")
         values = np.asarray(values, dtype=self.dtype)
         if self.scheme == "aa":
             self.f2d[:, : self.n_update] = values
@@ -149,10 +187,13 @@ class LatticeState:
         self._require_readable()
         return self.f2d[:, : self.n_update].copy()
 
-    def load_raw_state(self, values: np.ndarray, steps: int) -> None:
-        """Restore :meth:`raw_state` output of the same scheme, then refill ghosts."""
+    def load_raw_state(self, values: np.ndarray, steps: int, saved=None) -> None:
+        """Restore :meth:`raw_state` output of the same scheme (and the wall links'
+        saved populations, :attr:`saved`), then refill ghosts."""
         self.steps = int(steps)
         self.f2d[:, : self.n_update] = values
+        if self.links.size:
+            self.saved[:] = saved
         if self.halo is not None:
             self.halo(self.f2d)
 

@@ -13,6 +13,7 @@ from .config import AXES, LBMConfig
 from .domain import build_domain
 from .lattice import CS2, DARCY_M2, VELOCITIES
 from .lattice_state import CROSS_DOWN, CROSS_UP, LatticeState, equilibrium
+from .walls import validate_wall_distance, wall_links
 
 
 class DivergenceError(RuntimeError):
@@ -97,6 +98,44 @@ class _Geometry:
     periodic_flow: bool          # whether axis 0 wraps
     boundary: str
     side_walls: bool
+    axis: int = 0                # flow axis of the image
+    length: int = 1              # the sample's voxels along the flow axis
+
+    def to_image(self, points, directions):
+        """Map points (voxel units) and directions of the simulated grid to the image's
+        coordinates and axes: undo the side walls, buffers, mirror copy and rotation."""
+        points = np.array(points, dtype=np.float64)
+        directions = np.array(directions, dtype=np.float64)
+        if self.boundary == "mirror":
+            mirrored = points[:, 0] >= self.length
+            points[mirrored, 0] = 2 * self.length - points[mirrored, 0]
+            directions[mirrored, 0] *= -1
+        points[:, 0] -= self.sample[0].start
+        if self.side_walls:
+            points[:, 1:] -= 1
+        order = [self.axis] + [a for a in range(3) if a != self.axis]
+        image_points, image_directions = np.empty_like(points), np.empty_like(directions)
+        image_points[:, order] = points
+        image_directions[:, order] = directions
+        return image_points, image_directions
+
+    def wall_distances(self, wall_distance, cell_index, towards):
+        """Wall distances of links from simulated-grid voxels ``cell_index`` (n, 3) along
+        velocities ``towards``; NaN for links that end in a side wall or beyond a closed
+        end (those keep halfway bounce-back)."""
+        shape = np.array(self.solid.shape)
+        target = cell_index + VELOCITIES[towards]
+        if self.periodic_flow:
+            target[:, 0] %= shape[0]
+        target[:, 1:] %= shape[1:]
+        outside = (target[:, 0] < 0) | (target[:, 0] >= shape[0])
+        if self.side_walls:
+            outside |= ((target[:, 1:] == 0) | (target[:, 1:] == shape[1:] - 1)).any(axis=1)
+        points, directions = self.to_image(cell_index + 0.5, VELOCITIES[towards])
+        distance = np.full(len(towards), np.nan)
+        inside = ~outside
+        distance[inside] = wall_distance(points[inside], directions[inside])
+        return distance
 
 
 def _axis_index(axis) -> int:
@@ -131,7 +170,7 @@ def _prepare_geometry(solid, axis, config: LBMConfig, periodic) -> _Geometry:
         sample[1] = slice(1, -1)
         sample[2] = slice(1, -1)
     return _Geometry(solid=grid, sample=tuple(sample), periodic_flow=boundary != "pressure",
-                     boundary=boundary, side_walls=bool(walls))
+                     boundary=boundary, side_walls=bool(walls), axis=axis, length=n)
 
 
 def kozeny_carman_estimate(solid: np.ndarray) -> float:
@@ -228,7 +267,8 @@ class _PressureEnds:
 
 def permeability(solid, voxel_size=1.0, axis=0, *, config: LBMConfig | None = None,
                  periodic=True, comm=None, return_velocity=False, checkpoint=None,
-                 resume=None, progress=True, **settings) -> PermeabilityResult:
+                 resume=None, progress=True, spheres=None, wall_distance=None,
+                 **settings) -> PermeabilityResult:
     """Permeability of a voxel image along one axis by D3Q19 Lattice-Boltzmann.
 
     Parameters
@@ -255,6 +295,17 @@ def permeability(solid, voxel_size=1.0, axis=0, *, config: LBMConfig | None = No
         Continue from this checkpoint (same image, settings and streaming scheme).
     progress : bool
         Print a progress line (rank 0) every ``progress_interval`` seconds.
+    spheres : (centres (n, 3), radii (n,)), optional
+        The spheres that ``solid`` was voxelized from, in voxel units of the image
+        (voxel (i, j, k) spans [i, i + 1) × ..., solid where its centre lies in a
+        sphere), repeated along the periodic axes: the wall distances of
+        interpolated bounce-back come from ray–sphere intersections. Unused with
+        ``bounce_back: halfway``.
+    wall_distance : callable, optional
+        Instead of ``spheres``: ``wall_distance(points (n, 3), directions (n, 3))``
+        returns, for links from fluid-voxel centres (image voxel units) along lattice
+        velocities, the fraction t ∈ (0, 1] of the link at which the wall is met
+        (NaN where unknown: halfway bounce-back there).
     **settings
         Overrides of ``config`` fields, e.g. ``tau=0.8, collision="bgk"``.
 
@@ -279,6 +330,9 @@ def permeability(solid, voxel_size=1.0, axis=0, *, config: LBMConfig | None = No
     voxel_size = float(voxel_size)
     if not np.isfinite(voxel_size) or voxel_size <= 0:
         raise ConfigError("voxel_size", voxel_size, "a positive number of µm")
+    distance_function = None
+    if config.bounce_back != "halfway":
+        distance_function = validate_wall_distance(wall_distance, spheres, solid.shape, periodic)
     geometry = _prepare_geometry(solid, axis_index, config, periodic)
     if geometry.boundary != "periodic" and solid.shape[axis_index] < 2:
         raise ConfigError("solid", solid.shape, "at least 2 voxels along the flow axis")
@@ -326,10 +380,18 @@ def permeability(solid, voxel_size=1.0, axis=0, *, config: LBMConfig | None = No
         ends = _PressureEnds(domain, rho_in, rho_out,
                              has_inlet=slabs is None or slabs.rank == 0,
                              has_outlet=slabs is None or slabs.rank == slabs.size - 1)
+    links = None
+    if distance_function is not None:
+        def distance_of(cells, towards):
+            index = np.stack(np.unravel_index(domain.cells[cells], domain.shape), axis=1)
+            index[:, 0] += offset
+            return geometry.wall_distances(distance_function, index, towards)
+
+        links = wall_links(domain, config.bounce_back, distance_of)
     dtype = np.float32 if config.precision == "float32" else np.float64
     state = LatticeState(domain, streaming, dtype, config.collision, tau, config.magic,
                          (force, 0.0, 0.0), halo=None if slabs is None else slabs.exchange,
-                         boundary=ends)
+                         boundary=ends, links=links)
 
     # the sample's planes among this rank's updated cells (side walls hold no fluid)
     plane_size = domain.shape[1] * domain.shape[2]
@@ -345,7 +407,9 @@ def permeability(solid, voxel_size=1.0, axis=0, *, config: LBMConfig | None = No
                         precision=config.precision, streaming=streaming, boundary=geometry.boundary,
                         side_walls=geometry.side_walls, force=force, pressure_drop=rho_in - rho_out,
                         tolerance=config.tolerance, window=config.window, max_steps=config.max_steps,
-                        ranks=size)
+                        ranks=size, bounce_back=config.bounce_back,
+                        wall_links=allsum(state.links.size),
+                        halfway_fallbacks=allsum(state.links.halfway_fallbacks))
     fingerprint = lbm_io.geometry_fingerprint(geometry.solid, settings_out)
     history = []
     if resume is not None:
@@ -353,7 +417,8 @@ def permeability(solid, voxel_size=1.0, axis=0, *, config: LBMConfig | None = No
         if saved.steps >= config.max_steps:
             raise ConfigError("lbm.max_steps", config.max_steps,
                               f"more than the {saved.steps} steps already in the checkpoint {resume}")
-        state.load_raw_state(saved.state_for(domain.n_update, slabs), saved.steps)
+        state.load_raw_state(saved.columns_for(saved.state, domain.n_update, slabs), saved.steps,
+                             saved.columns_for(saved.wall_links, state.links.size, slabs))
         history = [tuple(row) for row in saved.history]
 
     n_fluid_total = allsum(domain.n_update)
