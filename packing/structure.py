@@ -188,8 +188,9 @@ def radial_distribution(packing: Packing, type_a, type_b, bins=100, r_max=None,
     bins : int or array-like
         Number of bins on [0, r_max] (distance) or on [−0.2, 3] (gap), or explicit edges.
     r_max : float, optional
-        Largest centre distance (µm), ``variable="distance"`` only; default the smaller of
-        half the shortest periodic edge and a quarter of the shortest walled edge.
+        Largest centre distance (µm), ``variable="distance"`` only; default the smallest of
+        eight times the largest radius of the two types, half the shortest periodic edge
+        and a quarter of the shortest walled edge.
     variable : {"distance", "gap"}
         ``"distance"``: centre–centre distance d. ``"gap"``: the surface gap scaled by the
         smaller radius, (d − r_a − r_b) / min(r_a, r_b); edges must be ≥ −1.
@@ -211,29 +212,28 @@ def radial_distribution(packing: Packing, type_a, type_b, bins=100, r_max=None,
     b = _type_index(packing, type_b, "type_b")
     if variable not in ("distance", "gap"):
         raise ConfigError("variable", variable, "'distance' or 'gap'")
+    in_a, in_b = packing.type == a, packing.type == b
+    if not in_a.any() or not in_b.any():
+        raise ConfigError("type_a" if not in_a.any() else "type_b",
+                          packing.type_names[a if not in_a.any() else b], "a type with spheres")
     box = np.asarray(packing.box, dtype=float)
     periodic = np.asarray(packing.periodic, dtype=bool)
+    ra, rb = packing.radius[in_a], packing.radius[in_b]
     if variable == "distance":
         if r_max is None:
-            r_max = min(np.concatenate([0.5 * box[periodic], 0.25 * box[~periodic]]))
-        edges = (np.linspace(0.0, float(r_max), int(bins) + 1) if np.ndim(bins) == 0
-                 else np.asarray(bins, dtype=float))
+            r_max = min(np.concatenate([0.5 * box[periodic], 0.25 * box[~periodic],
+                                        [8.0 * max(ra.max(), rb.max())]]))
+        lowest, span = 0.0, (0.0, float(r_max))
     else:
-        edges = (np.linspace(GAP_EDGES[0], GAP_EDGES[-1], int(bins) + 1) if np.ndim(bins) == 0
-                 else np.asarray(bins, dtype=float))
-        if edges[0] < -1.0:
-            raise ConfigError("bins", float(edges[0]), "scaled-gap edges of at least −1")
+        lowest, span = -1.0, (GAP_EDGES[0], GAP_EDGES[-1])
+    edges = (np.linspace(*span, int(bins) + 1) if np.ndim(bins) == 0
+             else np.asarray(bins, dtype=float))
     if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0):
         raise ConfigError("bins", bins, "a positive bin count or increasing edges")
-    if variable == "distance" and edges[0] < 0:
-        raise ConfigError("bins", float(edges[0]), "distance edges of at least 0")
+    if edges[0] < lowest:
+        raise ConfigError("bins", float(edges[0]), f"{variable} edges of at least {lowest:g}")
     x, boxsize = _periodic_box(packing)
-    in_a, in_b = packing.type == a, packing.type == b
-    ra, rb = packing.radius[in_a], packing.radius[in_b]
     xa, xb = x[in_a], x[in_b]
-    if not ra.size or not rb.size:
-        raise ConfigError("type_a" if not ra.size else "type_b",
-                          packing.type_names[a if not ra.size else b], "a type with spheres")
     if variable == "distance":
         reach = np.full(ra.size, edges[-1])
     else:

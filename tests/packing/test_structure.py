@@ -233,7 +233,7 @@ def test_bad_arguments_name_what_is_allowed(rng):
         S.radial_distribution(p, 0, 1, r_max=30.0)
     with pytest.raises(ConfigError, match="variable: got 'volume'"):
         S.radial_distribution(p, 0, 1, variable="volume")
-    with pytest.raises(ConfigError, match="bins: got -1.5; allowed: scaled-gap edges of at least"):
+    with pytest.raises(ConfigError, match="bins: got -1.5; allowed: gap edges of at least -1"):
         S.radial_distribution(p, 0, 1, bins=[-1.5, 0.0, 1.0], variable="gap")
     with pytest.raises(ConfigError, match="axis: got 'w'"):
         S.solid_fraction_profile(p, "w")
@@ -245,6 +245,9 @@ def test_bad_arguments_name_what_is_allowed(rng):
                           PERIODIC)
     with pytest.raises(ConfigError, match="to_type: got 'grains'.*at least two spheres"):
         S.nearest_surface_distance(lonely, "grains", "grains")
+    with pytest.raises(ConfigError, match="type_b: got 'fines'; allowed: a type with spheres"):
+        S.radial_distribution(make_packing(p.center, p.radius, np.zeros(p.n), p.box, PERIODIC),
+                              "grains", "fines")
     walled = random_packing(rng, FLOOR_AND_LID, box=(40.0, 40.0, 16.0))
     with pytest.raises(ConfigError, match="r_max.*farther than it from every wall"):
         S.radial_distribution(walled, 0, 1, r_max=8.0)
