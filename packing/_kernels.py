@@ -141,19 +141,21 @@ def _scan_members(i, xi0, xi1, xi2, ri, x, r, b0, b1, b2, p0, p1, p2, skin, cell
 
 
 @njit(cache=True, parallel=True)
-def search_levels(x, r, level_of, inv_width, ncell, level_offset, level_rmax, box, periodic,
-                  skin, cell_start, cell_members, counts, start, out):
-    """Pairs closer than r_i + r_j + skin, found in the sphere's own and coarser levels.
+def search_levels(x, r, level_of, inv_width, ncell, level_offset, level_rmax, scan, box,
+                  periodic, skin, cell_start, cell_members, counts, start, out):
+    """Pairs closer than r_i + r_j + skin, found in the levels that ``scan`` assigns.
 
-    Same-level pairs are found from both sides; a pair across levels only from the smaller
-    sphere's side (Ogarko & Luding 2012), so the search never scans fine cells from a large
-    sphere. It writes the number of partners to ``counts[i]`` and, unless ``out.size == 0``,
-    the partners to ``out[start[i]:start[i + 1]]`` (as many as fit: a caller that guessed
-    the capacities compares ``counts`` with them). Cell c (global key) holds
-    ``cell_members[cell_start[c]:cell_start[c + 1]]``; the cells of one row along the last
-    axis are consecutive keys, so each row is scanned as one (or, wrapped, two) runs.
-    ``inv_width`` (L, 3) is one over the cell edge; the searched reach is widened by a
-    relative 10⁻⁹ so that rounding in the products never drops a boundary cell.
+    Sphere i scans level b when ``scan[level_of[i], b]``: its own level always (same-level
+    pairs are found from both sides) and, for each pair of levels, exactly one of the two
+    sides (see :func:`packing.neighbours.scan_plan`), so a cross-level pair is found once
+    and mirrored afterwards (:func:`full_lists`). It writes the number of partners to
+    ``counts[i]`` and, unless ``out.size == 0``, the partners to ``out[start[i]:start[i +
+    1]]`` (as many as fit: a caller that guessed the capacities compares ``counts`` with
+    them). Cell c (global key) holds ``cell_members[cell_start[c]:cell_start[c + 1]]``; the
+    cells of one row along the last axis are consecutive keys, so each row is scanned as one
+    (or, wrapped, two) runs. ``inv_width`` (L, 3) is one over the cell edge; the searched
+    reach is widened by a relative 10⁻⁹ so that rounding in the products never drops a
+    boundary cell.
     """
     n = x.shape[0]
     n_levels = inv_width.shape[0]
@@ -165,8 +167,8 @@ def search_levels(x, r, level_of, inv_width, ncell, level_offset, level_rmax, bo
         pos = start[i] if fill else 0
         end = start[i + 1] if fill else 0
         xi0, xi1, xi2, ri = x[i, 0], x[i, 1], x[i, 2], r[i]
-        for level in range(level_of[i], n_levels):
-            if level_rmax[level] <= 0.0:
+        for level in range(n_levels):
+            if not scan[level_of[i], level]:
                 continue
             reach = (ri + level_rmax[level] + skin) * (1.0 + 1e-9)
             n0, n1, n2 = ncell[level, 0], ncell[level, 1], ncell[level, 2]
@@ -195,11 +197,11 @@ def search_levels(x, r, level_of, inv_width, ncell, level_offset, level_rmax, bo
 
 @njit(cache=True, parallel=True)
 def full_lists(slots, slot_start, counts, level_of):
-    """Full CSR lists from the own-level-and-coarser search results.
+    """Full CSR lists from the results of :func:`search_levels`.
 
     Sphere i's own partners are ``slots[slot_start[i]:slot_start[i] + counts[i]]``; each
-    pair across levels is also added to the coarser sphere's list, after its own partners
-    (finer partners in index order, so the result is deterministic). The copy of the own
+    pair across levels (found from one side only) is also added to the other sphere's
+    list, after its own partners (in index order, so the result is deterministic). The copy of the own
     partners runs in parallel; the mirror of cross-level pairs is one serial pass over them.
     """
     n = counts.size

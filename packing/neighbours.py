@@ -1,17 +1,21 @@
 """Verlet neighbour lists with a skin, built from a size-aware hierarchical grid.
 
 The hierarchical grid (Ogarko & Luding, Comput. Phys. Commun. 183 (2012) 931) has levels
-of cell size ``c_L = (2 r_min + skin)·ratio^L``; a sphere lives in the finest level whose
-cells hold its interaction diameter 2r + skin. A sphere searches its own level and the
-coarser ones (at most 3×3×3 cells each), so a large sphere never scans the many fine
-cells it covers; pairs across levels are then added to the coarser sphere's list as well,
-giving full lists. Spheres are grouped by cell with a counting sort into one dense
-table of every cell; a sparse level gets larger cells (at most a few per member sphere), so
-the table is O(N) however fine the finest level is and a search scans few empty cells. ``grid="single"`` uses one level sized by the
-largest sphere: the classic linked-cell list, kept for comparison.
+of size ``s_L = (2 r_min + skin)·ratio^L``; a sphere lives in the finest level whose size
+holds its interaction diameter 2r + skin. A sphere scans its own level and, of every other
+level, only those that :func:`scan_plan` gives its side of the pair of levels (normally
+the coarser ones, so that a large sphere never scans the many fine cells it covers; the
+grains' side where a fine level is sparse); each pair across levels is found once and
+mirrored into the other sphere's list, giving full lists. Spheres are grouped by cell with
+a counting sort into one dense table of every cell; cells are half a level's size, and a
+sparse level gets larger cells (at most a few per member sphere), so the table is O(N)
+however fine the finest level is and a search scans few empty cells. ``grid="single"``
+uses one level sized by the largest sphere: the classic linked-cell list, kept for
+comparison.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,20 +108,71 @@ def grid_levels(radius, box, skin, grid="hierarchical", ratio=2.0):
     return level_of, width, ncell, level_rmax
 
 
-def _cell_order(x, radius, box, periodic, skin, grid, ratio):
+def scan_plan(radius, level_of, width, ncell, level_rmax, skin):
+    """Which levels the spheres of each level search.
+
+    ``scan[a, b]`` is true when the spheres of level a scan the cells of level b: every
+    occupied level scans itself, and of two occupied levels exactly one scans the other
+    (so that each cross-level pair is found once). That one is the side with the smaller
+    estimated cost, spheres × (rows + candidates) per sphere, where a sphere of mean radius
+    r̄_a reaching r̄_a + r_max,b + skin into level b scans about (2·reach/w_b + 1)² rows of
+    cells and the fraction of level b's spheres those cells hold. Usually the fine spheres
+    scan the coarse levels (Ogarko & Luding 2012: a large sphere then never scans the many
+    fine cells it covers); but where a fine level is sparse, e.g. fines spread thinly among
+    large grains, its few cells per grain are cheaper to scan from the grains' side.
+
+    Returns
+    -------
+    scan : ndarray (L, L) bool
+    """
+    n_levels = len(level_rmax)
+    population = np.bincount(level_of, minlength=n_levels).astype(float)
+    mean_r = np.bincount(level_of, weights=radius, minlength=n_levels) / np.maximum(population, 1)
+    reach = mean_r[:, None] + level_rmax[None, :] + skin  # [a, b]: from level a into b
+    cells = np.minimum(ncell[None, :, :], 2.0 * reach[:, :, None] / width[None, :, :] + 1.0)
+    rows = cells[:, :, 0] * cells[:, :, 1]
+    candidates = population[None, :] * np.prod(cells, axis=2) / np.prod(ncell, axis=1)[None, :]
+    cost = population[:, None] * (rows + candidates)
+    occupied = population > 0
+    scan = (cost <= cost.T) & occupied[:, None] & occupied[None, :]
+    ties = np.triu(scan & scan.T, k=1)  # equal costs: the finer side scans
+    scan[ties.T] = False
+    return scan
+
+
+class _PhaseClock:
+    """Adds the seconds since the previous lap to ``timings[name]`` (nothing if None)."""
+
+    def __init__(self, timings):
+        self.timings, self.last = timings, time.perf_counter()
+
+    def lap(self, name):
+        if self.timings is not None:
+            now = time.perf_counter()
+            self.timings[name] = self.timings.get(name, 0.0) + now - self.last
+            self.last = now
+
+
+def _cell_order(x, radius, box, periodic, skin, grid, ratio, clock=None):
     """Spheres sorted by level and cell (a counting sort) and the grid they were sorted on.
 
     Returns ``(order, cell_start, grid)``: cell c (global key) holds
     ``order[cell_start[c]:cell_start[c + 1]]``; ``grid`` is ``(level_of, inv_width, ncell,
-    level_offset, level_rmax)`` with ``inv_width = 1 / width``.
+    level_offset, level_rmax, scan)`` with ``inv_width = 1 / width`` and ``scan`` from
+    :func:`scan_plan`.
     """
+    clock = clock or _PhaseClock(None)
     level_of, width, ncell, level_rmax = grid_levels(radius, box, skin, grid, ratio)
+    scan = scan_plan(radius, level_of, width, ncell, level_rmax, skin)
+    clock.lap("levels")
     cells_per_level = np.prod(ncell, axis=1)
     level_offset = np.concatenate([[0], np.cumsum(cells_per_level)[:-1]]).astype(np.int64)
     inv_width = 1.0 / width
     keys = _kernels.cell_keys(x, level_of, inv_width, ncell, level_offset)
+    clock.lap("cell_keys")
     order, cell_start = _kernels.counting_sort(keys, int(cells_per_level.sum()))
-    return order, cell_start, (level_of, inv_width, ncell, level_offset, level_rmax)
+    clock.lap("sort")
+    return order, cell_start, (level_of, inv_width, ncell, level_offset, level_rmax, scan)
 
 
 def _as_arrays(x, radius, box, periodic):
@@ -133,7 +188,7 @@ def spatial_order(x, radius, box, periodic, skin, grid="hierarchical", ratio=2.0
 
 
 def build(x, radius, box, periodic, skin, grid="hierarchical", ratio=2.0,
-          capacity_hint=None) -> NeighbourList:
+          capacity_hint=None, timings=None) -> NeighbourList:
     """Build the full Verlet list of all pairs with d_ij < r_i + r_j + skin.
 
     Parameters
@@ -151,13 +206,17 @@ def build(x, radius, box, periodic, skin, grid="hierarchical", ratio=2.0,
     capacity_hint : ndarray (N,) int64, optional
         Expected partners found by each sphere's own search (``own_counts`` of a previous
         build, in the current order); saves the counting pass when it suffices.
+    timings : dict, optional
+        If given, seconds spent per phase are added to it (``levels``, ``cell_keys``,
+        ``sort``, ``search``, ``lists``; ``search_passes`` counts the search passes).
     """
+    clock = _PhaseClock(timings)
     x, radius, box, periodic = _as_arrays(x, radius, box, periodic)
-    order, cell_start, (level_of, inv_width, ncell, level_offset, level_rmax) = _cell_order(
-        x, radius, box, periodic, skin, grid, ratio)
+    order, cell_start, (level_of, inv_width, ncell, level_offset, level_rmax, scan) = \
+        _cell_order(x, radius, box, periodic, skin, grid, ratio, clock)
     n = x.shape[0]
     counts = np.zeros(n, dtype=np.int64)
-    args = (x, radius, level_of, inv_width, ncell, level_offset, level_rmax, box, periodic,
+    args = (x, radius, level_of, inv_width, ncell, level_offset, level_rmax, scan, box, periodic,
             float(skin), cell_start, order, counts)
     slot_start = np.zeros(n + 1, dtype=np.int64)
     if capacity_hint is not None:
@@ -173,7 +232,12 @@ def build(x, radius, box, periodic, skin, grid="hierarchical", ratio=2.0,
         np.cumsum(counts, out=slot_start[1:])
         slots = np.empty(slot_start[-1], dtype=np.int32)
         _kernels.search_levels(*args, slot_start, slots)
+    if timings is not None:
+        timings["search_passes"] = timings.get("search_passes", 0) + (1 if done else 2)
+    clock.lap("search")
     start, nbr = _kernels.full_lists(slots, slot_start, counts, level_of)
-    return NeighbourList(start=start, nbr=nbr, x_build=x.copy(), r_build=radius.copy(),
-                         skin=float(skin), n_levels=int(np.count_nonzero(level_rmax)),
-                         own_counts=counts)
+    nlist = NeighbourList(start=start, nbr=nbr, x_build=x.copy(), r_build=radius.copy(),
+                          skin=float(skin), n_levels=int(np.count_nonzero(level_rmax)),
+                          own_counts=counts)
+    clock.lap("lists")
+    return nlist

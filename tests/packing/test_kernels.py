@@ -31,10 +31,47 @@ def test_verlet_list_matches_brute_force(rng, grid, ratio, walls):
     assert got == want
     assert sum(map(len, want)) > len(r)  # the case is not trivially empty
     # one-pass build into slots sized by a previous build, and the overflow fallback
-    for hint in (nl.own_counts, np.zeros(len(r), np.int64)):
-        again = neighbours.build(x, r, box, periodic, skin, grid=grid, capacity_hint=hint)
+    for hint, passes in ((nl.own_counts, 1), (np.zeros(len(r), np.int64), 2)):
+        timings = {}
+        again = neighbours.build(x, r, box, periodic, skin, grid=grid, capacity_hint=hint,
+                                 timings=timings)
         np.testing.assert_array_equal(again.start, nl.start)
         np.testing.assert_array_equal(again.nbr, nl.nbr)
+        assert timings["search_passes"] == passes and timings["search"] >= 0
+
+
+@pytest.mark.parametrize("side", ["finer", "coarser"])
+def test_either_scan_side_gives_the_full_list(rng, monkeypatch, side):
+    """Cross-level pairs found from the fine side or from the coarse side (both plans that
+    scan_plan may choose) give the same full lists as brute force."""
+    x, r, box, periodic = random_system(rng, 150, 12.0, walls=(True, False, False))
+    auto = neighbours.scan_plan
+
+    def forced(*args):
+        both = auto(*args) | auto(*args).T
+        return np.triu(both) if side == "finer" else np.tril(both)
+    monkeypatch.setattr(neighbours, "scan_plan", forced)
+    nl = neighbours.build(x, r, box, periodic, 0.4)
+    assert nl.n_levels >= 3
+    got = [sorted(nl.nbr[nl.start[i]:nl.start[i + 1]].tolist()) for i in range(len(r))]
+    assert got == naive.pairs_within(x, r, box, periodic, 0.4)
+
+
+def test_scan_plan_scans_each_pair_of_levels_once(rng):
+    # fines spread thinly among grains: the grains' side scans the fine level
+    r = np.concatenate([np.full(20, 50.0), np.full(2000, 1.0)])
+    level_of, width, ncell, level_rmax = neighbours.grid_levels(r, (2000.0,) * 3, 1.0)
+    scan = neighbours.scan_plan(r, level_of, width, ncell, level_rmax, 1.0)
+    occupied = np.bincount(level_of, minlength=len(level_rmax)) > 0
+    np.testing.assert_array_equal(scan | scan.T, occupied[:, None] & occupied[None, :])
+    np.testing.assert_array_equal(scan & scan.T, np.diag(occupied))
+    fine, coarse = level_of[-1], level_of[0]
+    assert scan[coarse, fine] and not scan[fine, coarse]
+    # as many spheres twice the size, in adjacent levels: the fines' side scans
+    r = np.concatenate([np.full(2000, 2.0), np.full(2000, 1.0)])
+    level_of, width, ncell, level_rmax = neighbours.grid_levels(r, (60.0,) * 3, 1.0)
+    scan = neighbours.scan_plan(r, level_of, width, ncell, level_rmax, 1.0)
+    assert scan[level_of[-1], level_of[0]] and not scan[level_of[0], level_of[-1]]
 
 
 def test_small_periodic_box_counts_each_image_once(rng):
