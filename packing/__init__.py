@@ -2,7 +2,7 @@
 
 Public API::
 
-    packing.run(config, comm=None) -> packing.Packing
+    packing.run(config, comm=None, *, checkpoint=None, resume=None) -> packing.Packing
     packing.read(path) -> packing.Packing
     packing.write(packing, path)
     packing.PackingConfig.from_mapping(mapping)  # validated config

@@ -1,8 +1,11 @@
-"""Command line: ``python -m packing CONFIG -o packing.h5 [--log FILE]``.
+"""Command line: ``python -m packing CONFIG -o OUT.h5 [--checkpoint CKPT.h5] [--resume CKPT.h5]
+[--log FILE]``.
 
 ``CONFIG`` is a whole study config (its ``packing:`` section is used) or a packing section,
 YAML or JSON. Progress lines (step, converged fraction, max overlap, rate, ETA) go to stderr
-and, with ``--log``, to the log file with the stage summaries.
+and, with ``--log``, to the log file with the stage summaries. ``--checkpoint`` writes
+checkpoints (each stage end and every ``checkpoint_every`` steps); ``--resume`` continues from
+one (both may name the same file).
 """
 from __future__ import annotations
 
@@ -21,6 +24,8 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m packing", description=__doc__.splitlines()[0])
     p.add_argument("config", help="study config or packing section (YAML or JSON)")
     p.add_argument("-o", "--output", required=True, help="output packing.h5")
+    p.add_argument("--checkpoint", help="write checkpoints to this file (packing.h5 layout)")
+    p.add_argument("--resume", help="continue the run saved in this checkpoint")
     p.add_argument("--log", help="also write progress and stage summaries to this file")
     p.add_argument("--interval", type=float, default=5.0,
                    help="seconds between progress lines (default 5)")
@@ -37,7 +42,8 @@ def main(argv=None) -> int:
         logger.addHandler(handler)
     try:
         cfg = load(args.config)
-        result = run(cfg, progress_stream=sys.stderr, log_interval=args.interval)
+        result = run(cfg, checkpoint=args.checkpoint, resume=args.resume,
+                     progress_stream=sys.stderr, log_interval=args.interval)
     except (ConfigError, InputFileError, ResourceError, NotImplementedError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

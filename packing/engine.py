@@ -1,13 +1,16 @@
-"""The force-field packer: setup, protocol stages, damped dynamics, termination.
+"""The force-field packer: setup, protocol stages, damped dynamics, termination, checkpoints.
 
 :func:`run` is the public entry point (re-exported as ``packing.run``). Python orchestrates
-(setup, stage loop, termination, random forces, radius changes, freezing, history); the
-per-step work is two numba kernels (:func:`packing._kernels.forces` and
+(setup, stage loop, insertion, compaction, termination, random forces, radius changes,
+freezing, history, checkpoints); the per-step work is numba kernels
+(:func:`packing._kernels.forces`, :func:`packing._stage_kernels.add_gravity` and
 :func:`packing._kernels.kick_drift`) over Verlet lists from :mod:`packing.neighbours`.
 """
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import logging
 import time
 from dataclasses import dataclass
@@ -15,11 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from pipeline_common import ConfigError, ProgressLine, check_memory
+from pipeline_common import ConfigError, InputFileError, ProgressLine, check_memory
 
-from . import _kernels, neighbours
+from . import _kernels, _stage_kernels, insertion, neighbours
 from .config import MASS_RULES, PackingConfig, StageConfig, load
-from .io import Packing
+from .io import Packing, read_checkpoint, write_checkpoint
 
 log = logging.getLogger("packing")
 
@@ -30,10 +33,13 @@ SORT_EVERY = 8
 HISTORY_FIELDS = ("step", "converged_fraction", "max_overlap", "kinetic_energy",
                   "solid_fraction", "rattlers", "frozen", "rebuilds")
 
+#: Verlet-list arrays stored in a checkpoint (the rest of the list is scalars).
+NLIST_ARRAYS = ("start", "nbr", "x_build", "r_build", "own_counts")
+
 
 @dataclass
 class State:
-    """Mutable state of a run (positions, velocities, radii and per-sphere status)."""
+    """Mutable per-sphere state of a run (positions, velocities, radii and status)."""
 
     x: np.ndarray
     v: np.ndarray
@@ -51,20 +57,42 @@ class State:
     search_dir: np.ndarray
     ids: np.ndarray
 
+    def arrays(self) -> dict:
+        """Every per-sphere array, by field name."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
     def permute(self, order: np.ndarray) -> None:
         """Reorder every per-sphere array by ``order`` (``ids`` keeps the original index)."""
-        for f in dataclasses.fields(self):
-            setattr(self, f.name, np.ascontiguousarray(getattr(self, f.name)[order]))
+        for name, values in self.arrays().items():
+            setattr(self, name, np.ascontiguousarray(values[order]))
 
-    def in_original_order(self, values: np.ndarray) -> np.ndarray:
-        """``values`` (per sphere, current order) rearranged into the original order."""
-        out = np.empty_like(values)
-        out[self.ids] = values
-        return out
+    def take(self, index: np.ndarray) -> "State":
+        """A new state holding the spheres ``index`` (indices or a mask)."""
+        return State(**{name: np.ascontiguousarray(values[index])
+                        for name, values in self.arrays().items()})
+
+    def extend(self, other: "State") -> None:
+        """Append the spheres of ``other``."""
+        for name, values in self.arrays().items():
+            setattr(self, name, np.concatenate([values, getattr(other, name)]))
+
+    def creation_order(self) -> np.ndarray:
+        """Permutation from the current order to the order the spheres were created in
+        (type by type, as in the config)."""
+        return np.argsort(self.ids, kind="stable")
 
 
-def initial_state(cfg: PackingConfig, rng: np.random.Generator) -> State:
-    """Uniform random positions in the box and radii drawn from each type's law."""
+def initial_state(cfg: PackingConfig, rng: np.random.Generator) -> tuple[State, State]:
+    """Radii of every sphere drawn from its type's law; uniform random positions for the
+    spheres present from the start.
+
+    Returns
+    -------
+    present : State
+        Spheres of the types no stage inserts.
+    reservoir : State
+        Spheres of inserted types, in creation order, waiting for their stage.
+    """
     counts = cfg.counts()
     n = int(counts.sum())
     # positions, velocities, forces, lists (~40 pairs per sphere) and bookkeeping
@@ -73,16 +101,21 @@ def initial_state(cfg: PackingConfig, rng: np.random.Generator) -> State:
                  "solid_fraction)")
     typ = np.repeat(np.arange(len(cfg.types), dtype=np.int32), counts)
     r = np.concatenate([t.radius.sample(rng, int(c)) for t, c in zip(cfg.types, counts)])
-    box = np.asarray(cfg.box)
-    x = rng.random((n, 3)) * box
+    inserted_t = np.zeros(len(cfg.types), dtype=bool)
+    for stage in cfg.protocol:
+        inserted_t[[b.type for b in stage.insert]] = True
+    present = ~inserted_t[typ]
+    x = np.zeros((n, 3))
+    x[present] = rng.random((int(present.sum()), 3)) * np.asarray(cfg.box)
     exponent = np.array([MASS_RULES[t.mass] for t in cfg.types], dtype=float)
     mass = r ** exponent[typ]
-    return State(x=x, v=np.zeros((n, 3)), r=r, r0=r.copy(), typ=typ, inv_mass=1.0 / mass,
-                 frozen=np.zeros(n, dtype=bool), streak=np.zeros(n, dtype=np.int64),
-                 stuck=np.zeros(n, dtype=np.int64),
-                 f=np.zeros((n, 3)), max_sigma=np.zeros(n), converged=np.zeros(n, dtype=bool),
-                 force_free=np.zeros(n, dtype=bool), search_dir=np.zeros((n, 3)),
-                 ids=np.arange(n))
+    everything = State(x=x, v=np.zeros((n, 3)), r=r, r0=r.copy(), typ=typ,
+                       inv_mass=1.0 / mass, frozen=np.zeros(n, dtype=bool),
+                       streak=np.zeros(n, dtype=np.int64), stuck=np.zeros(n, dtype=np.int64),
+                       f=np.zeros((n, 3)), max_sigma=np.zeros(n),
+                       converged=np.zeros(n, dtype=bool), force_free=np.zeros(n, dtype=bool),
+                       search_dir=np.zeros((n, 3)), ids=np.arange(n))
+    return everything.take(present), everything.take(~present)
 
 
 def resolve_skin(cfg: PackingConfig, r: np.ndarray) -> float:
@@ -90,29 +123,48 @@ def resolve_skin(cfg: PackingConfig, r: np.ndarray) -> float:
     return cfg.neighbour.skin if cfg.neighbour.skin is not None else 0.3 * float(np.median(r))
 
 
-def check_box(cfg: PackingConfig, r: np.ndarray, skin: float) -> None:
-    """Refuse a periodic box too small for the minimum-image convention."""
-    reach = 2.0 * float(r.max()) + skin
-    for axis, (length, periodic) in enumerate(zip(cfg.box, cfg.periodic)):
-        if periodic and length <= 2.0 * reach:
-            raise ConfigError(f"packing.box[{axis}]", length,
+def check_box(box, periodic, r_max: float, skin: float, key: str = "packing.box",
+              value=None) -> None:
+    """Refuse a periodic box too small for the minimum-image convention.
+
+    ``key`` and ``value`` name what to change (default: the box edge itself)."""
+    reach = 2.0 * r_max + skin
+    for axis, (length, is_periodic) in enumerate(zip(box, periodic)):
+        if is_periodic and length <= 2.0 * reach:
+            raise ConfigError(f"{key}[{axis}]" if value is None else key,
+                              length if value is None else value,
                               f"more than twice the largest interaction range on periodic "
-                              f"axes (> {2 * reach:.4g} µm for r_max = {r.max():.4g} µm)")
+                              f"axes (> {2 * reach:.4g} µm for r_max = {r_max:.4g} µm; "
+                              f"box edge {length:.4g} µm)")
+
+
+def solid_fraction(r: np.ndarray, box: np.ndarray) -> float:
+    """Nominal solid fraction Σ V_i / V_box (overlaps counted twice)."""
+    return float(np.sum(r ** 3) * 4.0 / 3.0 * np.pi / np.prod(box))
 
 
 class _Stage:
-    """Runs one protocol stage on a :class:`State`."""
+    """Runs one protocol stage on a :class:`State` (and the run's box, changed in place by
+    box compaction).
 
-    def __init__(self, cfg: PackingConfig, stage: StageConfig, state: State, skin: float,
-                 rng: np.random.Generator, progress_stream, log_interval: float):
-        self.cfg, self.stage, self.state, self.skin, self.rng = cfg, stage, state, skin, rng
+    ``on_step(stage)`` is called after every step, once the forces of the new positions are
+    known: the run writes its checkpoints there.
+    """
+
+    def __init__(self, cfg: PackingConfig, index: int, state: State, box: np.ndarray,
+                 skin: float, rng: np.random.Generator, progress_stream, log_interval: float,
+                 on_step):
+        stage = cfg.protocol[index]
+        self.cfg, self.index, self.stage, self.state = cfg, index, stage, state
+        self.box, self.skin, self.rng, self.on_step = box, skin, rng, on_step
         p = stage.params
-        types = cfg.types
         self.sigma_max_t = np.array(stage.sigma_max, dtype=float)
         self.k_t = np.array(stage.k, dtype=float)
-        self.require_contact_t = np.array([t.require_contact for t in types], dtype=np.bool_)
-        self.mobile_t = np.array([t.mobile for t in types], dtype=np.bool_)
-        self.box = np.asarray(cfg.box, dtype=float)
+        self.require_contact_t = np.array([t.require_contact for t in cfg.types], dtype=np.bool_)
+        self.mobile_t = np.array(stage.mobile, dtype=np.bool_)
+        self.gravity = np.array(stage.gravity, dtype=float)
+        self.gravity_t = np.array(stage.gravity_types, dtype=np.bool_)
+        self.has_gravity = bool(np.any(self.gravity != 0) and np.any(self.gravity_t))
         self.periodic = np.asarray(cfg.periodic, dtype=np.bool_)
         self.law = _kernels.FORCE_LAWS.index(p.force_law)
         self.attraction = p.attraction_range if p.attraction_range is not None else skin
@@ -129,7 +181,38 @@ class _Stage:
         self.history = {name: [] for name in HISTORY_FIELDS}
         self.rebuilds = 0
         self.nlist = None
+        self.compaction = stage.compaction
+        self.compacted = self.compaction is None
+        self.scale_since_build = 1.0
+        self.step, self.best, self.best_step, self.kinetic = 0, -1.0, 0, 0.0
+        if self.compaction is not None:
+            self.check_compaction_target()
 
+    # ----------------------------------------------------------------- set-up helpers
+    def settle_reference(self) -> float:
+        """µm per step that ``settle_speed`` is a fraction of: the displacement cap, or the
+        damped free-fall step |g|·dt/γ if gravity acts and that is smaller."""
+        if self.has_gravity and self.damping > 0:
+            fall = float(np.linalg.norm(self.gravity)) * self.dt / self.damping
+            return min(self.cap, fall)
+        return self.cap
+
+    def check_compaction_target(self):
+        """Refuse a compaction whose final box or radii break the minimum-image rule."""
+        c, s = self.compaction, self.state
+        ratio = c.target_solid_fraction / solid_fraction(s.r, self.box)
+        key = f"packing.protocol[{self.index}].compaction.target_solid_fraction"
+        if c.mode == "radii":
+            check_box(self.box, self.periodic, float(s.r.max()) * max(ratio, 1.0) ** (1 / 3),
+                      self.skin, key, c.target_solid_fraction)
+        else:
+            axes = np.asarray(c.axes)
+            final = np.where(axes, self.box * min(1.0 / ratio, 1.0) ** (1 / axes.sum()),
+                             self.box)
+            check_box(final, self.periodic, float(s.r.max()), self.skin, key,
+                      c.target_solid_fraction)
+
+    # ----------------------------------------------------------------- per step
     def rebuild(self):
         """Build the Verlet list; every ``SORT_EVERY`` builds first sort the spheres by cell,
         so that neighbours stay close in memory."""
@@ -143,20 +226,27 @@ class _Stage:
         self.nlist = neighbours.build(s.x, s.r, self.box, self.periodic, self.skin, nb.grid,
                                       nb.level_ratio, capacity_hint=hint)
         self.rebuilds += 1
+        self.scale_since_build = 1.0
         self.update_moving()
 
     def compute_forces(self):
-        """Forces, overlaps and convergence flags at the current positions."""
+        """Forces (window, walls, gravity), overlaps and convergence flags at the current
+        positions."""
         s, p, nl = self.state, self.stage.params, self.nlist
         self.n_converged, self.max_overlap = _kernels.forces(
             s.x, s.r, s.typ, self.sigma_max_t, self.k_t, self.require_contact_t, nl.start,
             nl.nbr, self.box, self.periodic, self.law, self.attraction, p.contact_tolerance,
             p.window_push, s.f, s.max_sigma, s.converged, s.force_free)
+        if self.has_gravity:
+            _stage_kernels.add_gravity(s.f, s.inv_mass, s.typ, self.gravity_t, self.gravity,
+                                       s.force_free)
 
     def update_moving(self):
         """Which spheres the integrator moves: mobile types, not frozen."""
         s = self.state
-        self.moving = (self.mobile_t[s.typ] & ~s.frozen).view(np.uint8)
+        moving = self.mobile_t[s.typ] & ~s.frozen
+        self.moving = moving.view(np.uint8)
+        self.moving_mass = float(np.sum(1.0 / s.inv_mass[moving]))
 
     def apply_aids(self):
         """Random search forces, radius changes and freezing, from this step's state."""
@@ -184,60 +274,143 @@ class _Stage:
             s.frozen = (s.frozen | (s.streak >= p.freeze_after)) & s.force_free
             self.update_moving()
 
-    def record(self, step, kinetic):
+    def keep_inside_walls(self):
+        """Clamp centres to [0, L] on wall axes (the wall force keeps them there in all but
+        extreme loads; this makes it a guarantee)."""
+        x = self.state.x
+        for axis in np.flatnonzero(~self.periodic):
+            np.clip(x[:, axis], 0.0, self.box[axis], out=x[:, axis])
+
+    def compact(self) -> float:
+        """One compaction step toward the target solid fraction.
+
+        Returns the affine displacement bound (µm) since the last list build that the
+        rebuild test must add: a box shrink by the cumulative factor S moves a pair at the
+        interaction range 2 r_max + skin closer by (1 − S)(2 r_max + skin), half of it
+        charged to each sphere.
+        """
+        c, s = self.compaction, self.state
+        phi = solid_fraction(s.r, self.box)
+        if c.mode == "radii":
+            factor = min(1.0 + c.rate, (c.target_solid_fraction / phi) ** (1 / 3))
+            if factor > 1.0:
+                s.r *= factor
+                s.r0 *= factor
+            self.compacted = factor < 1.0 + c.rate
+            shift = 0.0
+        else:
+            axes = np.asarray(c.axes)
+            factor = max(1.0 - c.rate, (phi / c.target_solid_fraction) ** (1 / axes.sum()))
+            if factor < 1.0:
+                self.box[axes] *= factor
+                s.x[:, axes] *= factor
+                self.nlist.x_build[:, axes] *= factor
+                self.scale_since_build *= factor
+                self.volume = float(np.prod(self.box))
+            self.compacted = factor > 1.0 - c.rate
+            shift = 0.5 * (1.0 - self.scale_since_build) * (2.0 * float(s.r.max()) + self.skin)
+        if self.compacted:  # the termination rule starts now
+            self.best, self.best_step = -1.0, self.step + 1
+            log.info("stage %s reached solid fraction %.4f after %d steps", self.stage.name,
+                     solid_fraction(s.r, self.box), self.step + 1)
+        return shift
+
+    def rms_step(self) -> float:
+        """Mass-weighted RMS displacement per step of the moving spheres (µm)."""
+        if self.moving_mass <= 0:
+            return 0.0
+        return float(np.sqrt(2.0 * self.kinetic / self.moving_mass)) * self.dt
+
+    def record(self, step):
         s = self.state
-        values = (step, self.n_converged / s.r.size, self.max_overlap, kinetic,
-                  float(np.sum(s.r ** 3) * 4.0 / 3.0 * np.pi / self.volume),
+        values = (step, self.n_converged / s.r.size, self.max_overlap, self.kinetic,
+                  solid_fraction(s.r, self.box),
                   int(np.count_nonzero(s.max_sigma <= -self.stage.params.contact_tolerance)),
                   int(np.count_nonzero(s.frozen)), self.rebuilds)
         for name, value in zip(HISTORY_FIELDS, values):
             self.history[name].append(value)
 
-    def run(self, first_step: int) -> tuple[int, str]:
-        """Integrate until the stage's termination rule; return (steps taken, reason)."""
+    def terminated(self) -> str | None:
+        """The reason to stop now under the stage's rule, or None."""
+        s, p = self.state, self.stage.params
+        if self.compacted and p.until == "converged":
+            fraction = self.n_converged / s.r.size
+            if self.n_converged == s.r.size:
+                return "converged"
+            if fraction > self.best + p.stagnation_tolerance:
+                self.best, self.best_step = fraction, self.step
+            elif p.stagnation_window and self.step - self.best_step >= p.stagnation_window:
+                return "stagnation"
+        if self.compacted and p.until == "settled" and self.step > 0 and (
+                self.rms_step() < p.settle_speed * self.settle_reference()):
+            return "settled"
+        if self.step >= p.max_steps:
+            return "max_steps"
+        return None
+
+    def run(self, first_step: int, resumed: bool = False) -> tuple[int, str]:
+        """Integrate until the stage's termination rule; return (steps taken, reason).
+
+        ``resumed``: the state, list and counters were restored (:meth:`restore`) at the
+        point where ``on_step`` saw them; go on from there."""
         s, p = self.state, self.stage.params
         self.needs_direction = np.zeros(s.r.size, dtype=np.bool_)
-        self.rebuild()
-        self.compute_forces()
-        best, best_step = -1.0, 0
-        reason = "max_steps"
-        kinetic = 0.0
-        step = 0
+        if not resumed:
+            self.rebuild()
+            self.compute_forces()
+        changes_radii = p.radius_rate > 0 or (self.compaction is not None
+                                              and self.compaction.mode == "radii")
         while True:
-            fraction = self.n_converged / s.r.size
-            if step % p.history_every == 0:
-                self.record(first_step + step, kinetic)
-                self.progress.update(step, converged=fraction, max_overlap=self.max_overlap)
-            if p.until == "converged":
-                if self.n_converged == s.r.size:
-                    reason = "converged"
-                    break
-                if fraction > best + p.stagnation_tolerance:
-                    best, best_step = fraction, step
-                elif p.stagnation_window and step - best_step >= p.stagnation_window:
-                    reason = "stagnation"
-                    break
-            if step >= p.max_steps:
+            if self.step % p.history_every == 0:
+                self.record(first_step + self.step)
+                self.progress.update(self.step, converged=self.n_converged / s.r.size,
+                                     max_overlap=self.max_overlap)
+            reason = self.terminated()
+            if reason is not None:
                 break
             self.apply_aids()
-            max_shift, kinetic = _kernels.kick_drift(
+            max_shift, self.kinetic = _kernels.kick_drift(
                 s.x, s.v, s.f, s.inv_mass, self.moving, self.dt, self.damping, self.cap,
                 self.box, self.periodic, self.nlist.x_build)
-            step += 1
-            if self.nlist.needs_rebuild(max_shift, s.r if p.radius_rate > 0 else None):
+            self.keep_inside_walls()
+            affine = 0.0 if self.compacted else self.compact()
+            self.step += 1
+            if self.nlist.needs_rebuild(max_shift + affine, s.r if changes_radii else None):
                 self.rebuild()
             self.compute_forces()
-        if self.history["step"][-1] != first_step + step:
-            self.record(first_step + step, kinetic)
-        self.progress.update(step, force=True, converged=self.n_converged / s.r.size,
+            self.on_step(self)
+        if self.history["step"][-1] != first_step + self.step:
+            self.record(first_step + self.step)
+        self.progress.update(self.step, force=True, converged=self.n_converged / s.r.size,
                              max_overlap=self.max_overlap)
-        log.info("stage %s ended after %d steps: %s", self.stage.name, step, reason)
-        return step, reason
+        log.info("stage %s ended after %d steps: %s", self.stage.name, self.step, reason)
+        return self.step, reason
+
+    # ----------------------------------------------------------------- checkpoints
+    COUNTERS = ("step", "best", "best_step", "kinetic", "rebuilds", "n_converged",
+                "max_overlap", "dt", "damping", "compacted", "scale_since_build", "volume")
+
+    def counters(self) -> dict:
+        """Everything besides the state and the list that :meth:`run` needs to go on."""
+        out = {name: getattr(self, name) for name in self.COUNTERS}
+        out["history"] = self.history
+        out["n_levels"] = self.nlist.n_levels
+        return out
+
+    def restore(self, counters: dict, nlist_arrays: dict) -> None:
+        """Take up a run at the point :meth:`counters` and the list arrays were saved."""
+        for name in self.COUNTERS:
+            setattr(self, name, counters[name])
+        self.history = {name: list(values) for name, values in counters["history"].items()}
+        self.nlist = neighbours.NeighbourList(skin=self.skin, n_levels=counters["n_levels"],
+                                              **nlist_arrays)
+        self.update_moving()
 
 
 def size_report(cfg: PackingConfig, state: State) -> dict:
     """Final radii against the requested laws: per type, the largest relative radius change
-    and the Kolmogorov–Smirnov distance between the final radii and the law."""
+    and the Kolmogorov–Smirnov distance between the final radii and the law (radii scaled
+    by a compaction count as changed)."""
     out = {}
     for t_index, t in enumerate(cfg.types):
         mask = state.typ == t_index
@@ -250,7 +423,176 @@ def size_report(cfg: PackingConfig, state: State) -> dict:
     return out
 
 
-def run(config, comm=None, *, progress_stream=None, log_interval: float = 5.0) -> Packing:
+def config_fingerprint(cfg: PackingConfig) -> str:
+    """SHA-256 of the resolved config, without ``checkpoint_every`` (how often checkpoints
+    are written does not change the result)."""
+    resolved = cfg.to_dict()
+    resolved.pop("checkpoint_every")
+    return hashlib.sha256(json.dumps(resolved, sort_keys=True).encode()).hexdigest()
+
+
+class _Run:
+    """A whole protocol: the stage loop, insertion, checkpoints and the result."""
+
+    def __init__(self, cfg: PackingConfig, checkpoint, progress_stream, log_interval):
+        self.cfg, self.checkpoint = cfg, checkpoint
+        self.progress_stream, self.log_interval = progress_stream, log_interval
+        self.rng = np.random.default_rng(cfg.seed)
+        self.state, self.reservoir = initial_state(cfg, self.rng)
+        everything = np.concatenate([self.state.r, self.reservoir.r])
+        self.skin = resolve_skin(cfg, everything)
+        self.box = np.asarray(cfg.box, dtype=float)
+        check_box(self.box, cfg.periodic, float(everything.max()), self.skin)
+        self.history, self.stages, self.steps, self.stage_index = {}, [], 0, 0
+        self.runner = None
+        self.inserted = {}  # counts per type inserted at the start of the current stage
+        self.resume_counters = self.resume_nlist = None
+
+    # ----------------------------------------------------------------- stages
+    def insert(self, index: int) -> dict:
+        """Place the stage's insert batches into the pore space; return counts per type."""
+        stage, cfg = self.cfg.protocol[index], self.cfg
+        inserted = {}
+        for batch in stage.insert:
+            of_type = np.flatnonzero(self.reservoir.typ == batch.type)[:batch.count]
+            newcomers = self.reservoir.take(of_type)
+            self.reservoir = self.reservoir.take(np.setdiff1d(
+                np.arange(self.reservoir.r.size), of_type))
+            newcomers.permute(np.argsort(-newcomers.r, kind="stable"))  # largest first
+            tolerance = stage.sigma_max[batch.type] if batch.tolerance is None \
+                else batch.tolerance
+            newcomers.x = insertion.place(
+                self.state.x, self.state.r, newcomers.r, self.box, cfg.periodic,
+                np.full(batch.count, tolerance), batch.attempts, self.rng,
+                f"packing.protocol[{index}].insert.{cfg.type_names[batch.type]}.count",
+                cfg.neighbour.grid, cfg.neighbour.level_ratio)
+            self.state.extend(newcomers)
+            inserted[cfg.type_names[batch.type]] = batch.count
+            log.info("stage %s: inserted %d %s", stage.name, batch.count,
+                     cfg.type_names[batch.type])
+        return inserted
+
+    def execute(self) -> Packing:
+        t0 = time.perf_counter()
+        while self.stage_index < len(self.cfg.protocol):
+            index = self.stage_index
+            resumed = self.resume_counters is not None
+            if not resumed:
+                self.inserted = self.insert(index)
+            runner = _Stage(self.cfg, index, self.state, self.box, self.skin, self.rng,
+                            self.progress_stream, self.log_interval, self.on_step)
+            if resumed:
+                runner.restore(self.resume_counters, self.resume_nlist)
+                self.resume_counters = self.resume_nlist = None
+            self.runner = runner
+            taken, reason = runner.run(self.steps, resumed=resumed)
+            self.runner = None
+            self.steps += taken
+            self.history[runner.stage.name] = {k: np.asarray(v)
+                                               for k, v in runner.history.items()}
+            self.stages.append({
+                "name": runner.stage.name, "steps": taken, "termination": reason,
+                "dt": runner.dt, "damping": runner.damping, "displacement_cap": runner.cap,
+                "attraction_range": runner.attraction, "rebuilds": runner.rebuilds,
+                "grid_levels": runner.nlist.n_levels,
+                "converged_fraction": runner.n_converged / self.state.r.size,
+                "inserted": self.inserted, "box": self.box.tolist(),
+                "solid_fraction": solid_fraction(self.state.r, self.box),
+                "compaction_reached": None if runner.compaction is None else runner.compacted})
+            self.stage_index += 1
+            if self.checkpoint is not None:
+                self.write_checkpoint()
+        log.info("packed %d spheres in %d steps, %.1f s", self.state.r.size, self.steps,
+                 time.perf_counter() - t0)
+        return self.result()
+
+    def on_step(self, runner: _Stage) -> None:
+        every = self.cfg.checkpoint_every
+        if self.checkpoint is not None and every and (self.steps + runner.step) % every == 0:
+            self.write_checkpoint()
+
+    # ----------------------------------------------------------------- output
+    def packing(self, history, run_record=None) -> Packing:
+        """The spheres present, in creation order, as a :class:`Packing`."""
+        s, cfg = self.state, self.cfg
+        stage = cfg.protocol[min(self.stage_index, len(cfg.protocol) - 1)]
+        order = s.creation_order()
+        resolved = cfg.to_dict()
+        if run_record is not None:
+            resolved["run"] = run_record
+        return Packing(center=s.x[order], radius=s.r[order], type=s.typ[order],
+                       box=self.box.copy(), periodic=cfg.periodic, type_names=cfg.type_names,
+                       sigma_max=np.array(stage.sigma_max), k=np.array(stage.k),
+                       seed=cfg.seed, converged=bool(np.all(s.converged)),
+                       steps=self.steps + (self.runner.step if self.runner else 0),
+                       config=resolved, history=history)
+
+    def result(self) -> Packing:
+        s, last = self.state, self.cfg.protocol[-1]
+        return self.packing(self.history, {
+            "skin": self.skin, "n": int(s.r.size), "stages": self.stages,
+            "rattlers": int(np.count_nonzero(s.max_sigma <= -last.params.contact_tolerance)),
+            "max_overlap": float(np.max(s.max_sigma, initial=0.0)),
+            "solid_fraction": solid_fraction(s.r, self.box), "box": self.box.tolist(),
+            "size_report": size_report(self.cfg, s)})
+
+    # ----------------------------------------------------------------- checkpoints
+    def write_checkpoint(self) -> None:
+        """Write the checkpoint (atomically): the packing so far plus ``/checkpoint``."""
+        history = dict(self.history)
+        meta = {"fingerprint": config_fingerprint(self.cfg),
+                "rng": self.rng.bit_generator.state, "stage_index": self.stage_index,
+                "steps": self.steps, "skin": self.skin, "stages": self.stages,
+                "inserted": self.inserted, "runner": None}
+        arrays = {f"state/{k}": v for k, v in self.state.arrays().items()}
+        arrays.update({f"reservoir/{k}": v for k, v in self.reservoir.arrays().items()})
+        arrays["box"] = self.box
+        if self.runner is not None:
+            counters = self.runner.counters()
+            history[self.runner.stage.name] = {k: np.asarray(v)
+                                               for k, v in counters.pop("history").items()}
+            meta["runner"] = counters
+            arrays.update({f"nlist/{k}": getattr(self.runner.nlist, k) for k in NLIST_ARRAYS})
+        write_checkpoint(self.packing(history), arrays, meta, self.checkpoint)
+        log.info("checkpoint %s: stage %d, step %d", self.checkpoint, self.stage_index,
+                 self.steps + (self.runner.step if self.runner else 0))
+
+    def resume(self, path) -> None:
+        """Take up the run saved in the checkpoint ``path``.
+
+        Raises
+        ------
+        pipeline_common.InputFileError
+            If the file is missing, not a packing checkpoint, or written for another config.
+        """
+        saved, arrays, meta = read_checkpoint(path)
+        fingerprint = config_fingerprint(self.cfg)
+        if meta.get("fingerprint") != fingerprint:
+            raise InputFileError(path, f"checkpoint of a different config (fingerprint "
+                                       f"{str(meta.get('fingerprint'))[:12]}…, this config "
+                                       f"{fingerprint[:12]}…); resume with the config that "
+                                       "wrote it, or start afresh without --resume")
+        self.state = State(**{k: arrays[f"state/{k}"] for k in self.state.arrays()})
+        self.reservoir = State(**{k: arrays[f"reservoir/{k}"] for k in self.reservoir.arrays()})
+        self.box = arrays["box"]
+        self.rng.bit_generator.state = meta["rng"]
+        self.stage_index, self.steps, self.skin = meta["stage_index"], meta["steps"], meta["skin"]
+        self.stages, self.inserted = meta["stages"], meta["inserted"]
+        names = [s.name for s in self.cfg.protocol]
+        self.history = {name: {q: saved.history[name][q] for q in HISTORY_FIELDS}
+                        for name in names[:self.stage_index]}
+        if meta["runner"] is not None:
+            counters = dict(meta["runner"])
+            partial = saved.history[names[self.stage_index]]
+            counters["history"] = {q: partial[q].tolist() for q in HISTORY_FIELDS}
+            self.resume_counters = counters
+            self.resume_nlist = {k: arrays[f"nlist/{k}"] for k in NLIST_ARRAYS}
+        log.info("resumed from %s: stage %d, step %d", path, self.stage_index,
+                 self.steps + (meta["runner"] or {}).get("step", 0))
+
+
+def run(config, comm=None, *, checkpoint=None, resume=None, progress_stream=None,
+        log_interval: float = 5.0) -> Packing:
     """Build a sphere packing from a packing config.
 
     Parameters
@@ -260,6 +602,11 @@ def run(config, comm=None, *, progress_stream=None, log_interval: float = 5.0) -
         :class:`packing.config.PackingConfig`.
     comm : mpi4py communicator, optional
         One rank only for now; MPI domain decomposition is issue 4.
+    checkpoint : str or os.PathLike, optional
+        Write a checkpoint here at each stage end and every ``checkpoint_every`` steps.
+    resume : str or os.PathLike, optional
+        Continue from this checkpoint (written for the same config); the result is
+        identical to the uninterrupted run's.
     progress_stream : file-like, optional
         Where progress lines go (``None``: only the ``packing`` logger).
     log_interval : float
@@ -270,13 +617,16 @@ def run(config, comm=None, *, progress_stream=None, log_interval: float = 5.0) -
     packing.io.Packing
         Centres, radii, types, convergence state and per-stage history; ``config`` holds
         the resolved config plus a ``run`` record (derived dt, damping, skin, stage outcomes,
-        size report). Wall time goes to the log only, so that
-        the same seed gives an identical file.
+        final box, size report). Wall time goes to the log only, so that the same seed gives
+        an identical file.
 
     Raises
     ------
     pipeline_common.ConfigError
-        For an invalid config (before any work starts).
+        For an invalid config (before any work starts), or insert batches the pore space
+        cannot take, or a compaction target the box cannot reach.
+    pipeline_common.InputFileError
+        If ``resume`` is missing, not a checkpoint, or from a different config.
     NotImplementedError
         If ``comm`` has more than one rank.
     """
@@ -284,37 +634,7 @@ def run(config, comm=None, *, progress_stream=None, log_interval: float = 5.0) -
         raise NotImplementedError(
             f"packing.run got a communicator with {comm.Get_size()} ranks; MPI domain "
             "decomposition is issue 4 and not implemented yet: run with one rank")
-    cfg = load(config)
-    rng = np.random.default_rng(cfg.seed)
-    state = initial_state(cfg, rng)
-    skin = resolve_skin(cfg, state.r)
-    check_box(cfg, state.r, skin)
-    t0 = time.perf_counter()
-    history, stages, steps = {}, [], 0
-    for stage in cfg.protocol:
-        runner = _Stage(cfg, stage, state, skin, rng, progress_stream, log_interval)
-        taken, reason = runner.run(steps)
-        steps += taken
-        history[stage.name] = {k: np.asarray(v) for k, v in runner.history.items()}
-        stages.append({"name": stage.name, "steps": taken, "termination": reason,
-                       "dt": runner.dt, "damping": runner.damping,
-                       "displacement_cap": runner.cap, "attraction_range": runner.attraction,
-                       "rebuilds": runner.rebuilds, "grid_levels": runner.nlist.n_levels,
-                       "converged_fraction": runner.n_converged / state.r.size})
-    log.info("packed %d spheres in %d steps, %.1f s", state.r.size, steps,
-             time.perf_counter() - t0)
-    last = cfg.protocol[-1]
-    resolved = cfg.to_dict()
-    resolved["run"] = {
-        "skin": skin, "n": int(state.r.size), "stages": stages,
-        "rattlers": int(np.count_nonzero(state.max_sigma <= -last.params.contact_tolerance)),
-        "max_overlap": float(np.max(state.max_sigma, initial=0.0)),
-        "solid_fraction": float(np.sum(state.r ** 3) * 4 / 3 * np.pi / np.prod(cfg.box)),
-        "size_report": size_report(cfg, state),
-    }
-    original = state.in_original_order
-    return Packing(center=original(state.x), radius=original(state.r), type=original(state.typ),
-                   box=np.asarray(cfg.box, dtype=float), periodic=cfg.periodic,
-                   type_names=cfg.type_names, sigma_max=np.array(last.sigma_max),
-                   k=np.array(last.k), seed=cfg.seed, converged=bool(np.all(state.converged)),
-                   steps=steps, config=resolved, history=history)
+    protocol = _Run(load(config), checkpoint, progress_stream, log_interval)
+    if resume is not None:
+        protocol.resume(resume)
+    return protocol.execute()

@@ -11,6 +11,11 @@ Layout (all lengths in µm)::
     /history/<stage>/<quantity>  (steps,)  per-step diagnostics of each protocol stage
     attrs: box (3,) f8, periodic (3,) bool, units "um", seed, converged, steps,
            config (resolved config, JSON), versions (JSON), format "packing.h5/1"
+
+A checkpoint (:func:`write_checkpoint`) is a packing file of the spheres present so far plus
+a ``/checkpoint`` group: arrays needed to continue (``state/*``, ``reservoir/*``, ``nlist/*``,
+``box``) and the attribute ``meta`` (JSON: config fingerprint, random generator state, stage
+index, counters; see ``docs/packing.md``, Checkpoints).
 """
 from __future__ import annotations
 
@@ -80,28 +85,74 @@ class Packing:
 def write(packing: Packing, path) -> None:
     """Write ``packing`` to ``path`` atomically in the ``packing.h5`` format."""
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        sph = f.create_group("spheres")
-        sph.create_dataset("center", data=np.asarray(packing.center, dtype="f8"))
-        sph.create_dataset("radius", data=np.asarray(packing.radius, dtype="f8"))
-        sph.create_dataset("type", data=np.asarray(packing.type, dtype="i4"))
-        types = f.create_group("types")
-        types.create_dataset("name", data=np.array(packing.type_names, dtype=h5py.string_dtype()))
-        types.create_dataset("sigma_max", data=np.asarray(packing.sigma_max, dtype="f8"))
-        types.create_dataset("k", data=np.asarray(packing.k, dtype="f8"))
-        hist = f.create_group("history")
-        for stage, quantities in packing.history.items():
-            g = hist.create_group(stage)
-            for name, values in quantities.items():
-                g.create_dataset(name, data=np.asarray(values))
-        f.attrs["format"] = FORMAT
-        f.attrs["box"] = np.asarray(packing.box, dtype="f8")
-        f.attrs["periodic"] = np.asarray(packing.periodic, dtype=bool)
-        f.attrs["units"] = "um"
-        f.attrs["seed"] = int(packing.seed)
-        f.attrs["converged"] = bool(packing.converged)
-        f.attrs["steps"] = int(packing.steps)
-        f.attrs["config"] = json.dumps(packing.config)
-        f.attrs["versions"] = json.dumps(versions())
+        _write_packing(f, packing)
+
+
+def write_checkpoint(packing: Packing, arrays: dict, meta: dict, path) -> None:
+    """Write a checkpoint atomically: ``packing`` in the ``packing.h5`` layout, plus
+    ``arrays`` (``{name: ndarray}``, names may hold ``/``) and ``meta`` (JSON-serialisable)
+    in the group ``/checkpoint``."""
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        _write_packing(f, packing)
+        group = f.create_group("checkpoint")
+        for name, values in arrays.items():
+            group.create_dataset(name, data=values)
+        group.attrs["meta"] = json.dumps(meta)
+
+
+def read_checkpoint(path) -> tuple[Packing, dict, dict]:
+    """Read a checkpoint written by :func:`write_checkpoint`.
+
+    Returns
+    -------
+    (Packing, dict, dict)
+        The packing so far, the arrays (by name), the meta mapping.
+
+    Raises
+    ------
+    pipeline_common.InputFileError
+        If the file is missing, unreadable, not a packing file, or has no checkpoint.
+    """
+    packing = read(path)
+    with open_hdf5(path, FORMAT, "a packing checkpoint") as f:
+        if "checkpoint" not in f or "meta" not in f["checkpoint"].attrs:
+            raise InputFileError(path, "is a packing but not a checkpoint (no /checkpoint "
+                                       "group): pass the file given to --checkpoint")
+        arrays = {}
+        f["checkpoint"].visititems(lambda name, item: arrays.__setitem__(name, item[()])
+                                   if isinstance(item, h5py.Dataset) else None)
+        try:
+            meta = json.loads(f["checkpoint"].attrs["meta"])
+        except ValueError as exc:
+            raise InputFileError(path, f"checkpoint metadata is not valid JSON ({exc})") \
+                from exc
+    return packing, arrays, meta
+
+
+def _write_packing(f: h5py.File, packing: Packing) -> None:
+    """The ``packing.h5`` layout into the open file ``f``."""
+    sph = f.create_group("spheres")
+    sph.create_dataset("center", data=np.asarray(packing.center, dtype="f8"))
+    sph.create_dataset("radius", data=np.asarray(packing.radius, dtype="f8"))
+    sph.create_dataset("type", data=np.asarray(packing.type, dtype="i4"))
+    types = f.create_group("types")
+    types.create_dataset("name", data=np.array(packing.type_names, dtype=h5py.string_dtype()))
+    types.create_dataset("sigma_max", data=np.asarray(packing.sigma_max, dtype="f8"))
+    types.create_dataset("k", data=np.asarray(packing.k, dtype="f8"))
+    hist = f.create_group("history")
+    for stage, quantities in packing.history.items():
+        g = hist.create_group(stage)
+        for name, values in quantities.items():
+            g.create_dataset(name, data=np.asarray(values))
+    f.attrs["format"] = FORMAT
+    f.attrs["box"] = np.asarray(packing.box, dtype="f8")
+    f.attrs["periodic"] = np.asarray(packing.periodic, dtype=bool)
+    f.attrs["units"] = "um"
+    f.attrs["seed"] = int(packing.seed)
+    f.attrs["converged"] = bool(packing.converged)
+    f.attrs["steps"] = int(packing.steps)
+    f.attrs["config"] = json.dumps(packing.config)
+    f.attrs["versions"] = json.dumps(versions())
 
 
 def read(path) -> Packing:

@@ -1,0 +1,57 @@
+"""Numba kernels of the protocol stages (gravity, insertion); plain arrays and scalars only.
+
+Conventions as in :mod:`packing._kernels`: positions ``x`` (N, 3) f8, radii ``r`` (N,) f8,
+types ``typ`` (N,) i4, full CSR neighbour lists ``start`` (N+1,) i8 / ``nbr`` (P,) i4.
+"""
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from ._kernels import _min_image
+
+
+@njit(cache=True)
+def add_gravity(f, inv_mass, typ, feels_gravity_t, gravity, force_free):
+    """Add the weight m·g to the force of every sphere whose type feels gravity.
+
+    Such a sphere is no longer force-free (so it gets no random search force). Serial: a
+    memory-bound loop, cheaper than a parallel launch below ~10⁵ spheres.
+    """
+    for i in range(f.shape[0]):
+        if feels_gravity_t[typ[i]]:
+            m = 1.0 / inv_mass[i]
+            for a in range(3):
+                f[i, a] += m * gravity[a]
+            force_free[i] = False
+
+
+@njit(cache=True)
+def accept_candidates(x, r, start, nbr, box, periodic, n_fixed, tolerance, accepted):
+    """Greedy acceptance of candidate spheres ``n_fixed, n_fixed + 1, ...`` in index order.
+
+    Candidate c is accepted when its overlap σ = (r_c + r_j − d)/ℓ (ℓ the smaller diameter)
+    is at most ``tolerance[c − n_fixed]`` with every listed partner j that is either fixed
+    (j < ``n_fixed``) or a candidate accepted before it. Serial, so the result does not
+    depend on threads. Writes ``accepted`` (per candidate) and returns the number accepted.
+    """
+    n_accepted = 0
+    for c in range(n_fixed, x.shape[0]):
+        ok = True
+        for m in range(start[c], start[c + 1]):
+            j = nbr[m]
+            if j >= n_fixed and (j >= c or not accepted[j - n_fixed]):
+                continue
+            d0 = _min_image(x[c, 0] - x[j, 0], box[0], periodic[0])
+            d1 = _min_image(x[c, 1] - x[j, 1], box[1], periodic[1])
+            d2 = _min_image(x[c, 2] - x[j, 2], box[2], periodic[2])
+            d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            rsum = r[c] + r[j]
+            if rsum - d > tolerance[c - n_fixed] * (rsum - abs(r[c] - r[j])):
+                ok = False
+                break
+        accepted[c - n_fixed] = ok
+        if ok:
+            n_accepted += 1
+    return n_accepted
