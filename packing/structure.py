@@ -189,7 +189,7 @@ def radial_distribution(packing: Packing, type_a, type_b, bins=100, r_max=None,
         Number of bins on [0, r_max] (distance) or on [−0.2, 3] (gap), or explicit edges.
     r_max : float, optional
         Largest centre distance (µm), ``variable="distance"`` only; default the smallest of
-        eight times the largest radius of the two types, half the shortest periodic edge
+        four times the largest radius of the two types, half the shortest periodic edge
         and a quarter of the shortest walled edge.
     variable : {"distance", "gap"}
         ``"distance"``: centre–centre distance d. ``"gap"``: the surface gap scaled by the
@@ -222,7 +222,7 @@ def radial_distribution(packing: Packing, type_a, type_b, bins=100, r_max=None,
     if variable == "distance":
         if r_max is None:
             r_max = min(np.concatenate([0.5 * box[periodic], 0.25 * box[~periodic],
-                                        [8.0 * max(ra.max(), rb.max())]]))
+                                        [4.0 * max(ra.max(), rb.max())]]))
         lowest, span = 0.0, (0.0, float(r_max))
     else:
         lowest, span = -1.0, (GAP_EDGES[0], GAP_EDGES[-1])
@@ -501,6 +501,22 @@ def _volume_below(t, r):
     return np.pi * (r ** 2 * (t + r) - (t ** 3 + r ** 3) / 3.0)
 
 
+def _volume_below_edges(c, r, edges):
+    """Σ_i of the volume of sphere i below each edge plane, in O(N log B + cut pairs): a
+    sphere adds its whole volume to every edge at or above its top (a bincount then a
+    cumulative sum) and a cap only to the edges that cut it."""
+    cut_first = np.searchsorted(edges, c - r, side="right")   # first edge above the bottom
+    whole_from = np.searchsorted(edges, c + r, side="left")   # first edge at or above the top
+    below = np.cumsum(np.bincount(whole_from, weights=4.0 / 3.0 * np.pi * r ** 3,
+                                  minlength=edges.size + 1)[:edges.size])
+    cuts = whole_from - cut_first
+    sphere = np.repeat(np.arange(c.size), cuts)
+    edge = np.repeat(cut_first - np.cumsum(cuts) + cuts, cuts) + np.arange(cuts.sum())
+    below += np.bincount(edge, weights=_volume_below(edges[edge] - c[sphere], r[sphere]),
+                         minlength=edges.size)
+    return below
+
+
 def solid_fraction_profile(packing: Packing, axis, bins=50, types=None) -> Profile:
     """Solid fraction along ``axis`` in ``bins`` equal slabs, integrated analytically.
 
@@ -536,12 +552,7 @@ def solid_fraction_profile(packing: Packing, axis, bins=50, types=None) -> Profi
         shifts = length * np.arange(-reach, reach + 1)   # every image meeting [0, L]
     else:
         shifts = np.zeros(1)
-    slab_volume = np.zeros(edges.size)
-    chunk = max(1, 2 ** 21 // (edges.size * shifts.size))  # temporaries of ≤ 16 MiB
-    for lo in range(0, r.size, chunk):
-        cc, rr = c[lo:lo + chunk, None, None], r[lo:lo + chunk, None, None]
-        below = _volume_below(edges[None, :, None] - cc - shifts[None, None, :], rr)
-        slab_volume += below.sum(axis=(0, 2))
+    slab_volume = sum(_volume_below_edges(c + shift, r, edges) for shift in shifts)
     area = float(np.prod(np.delete(box, axis)))
     return Profile(axis=int(axis), edges=edges,
                    fraction=np.diff(slab_volume) / (area * np.diff(edges)))
