@@ -140,6 +140,26 @@ def _scan_members(i, xi0, xi1, xi2, ri, x, r, b0, b1, b2, p0, p1, p2, skin, cell
     return found, pos
 
 
+#: Spheres per block of a load-balanced parallel loop (see :func:`_block_stride`).
+BLOCK = 256
+
+
+@njit(cache=True)
+def _block_stride(n_blocks):
+    """A stride coprime with ``n_blocks`` near 0.618·n_blocks: visiting blocks in the order
+    b·stride mod n_blocks spreads each thread's contiguous share of a parallel loop over
+    the whole sphere range, so that costly spheres (the grains, sorted last) do not all fall
+    to one thread, while each block stays contiguous in memory."""
+    stride = max(1, int(0.6180339887 * n_blocks))
+    while True:
+        a, b = stride, n_blocks
+        while b:
+            a, b = b, a % b
+        if a == 1:
+            return stride
+        stride += 1
+
+
 @njit(cache=True, parallel=True)
 def search_levels(x, r, level_of, inv_width, ncell, level_offset, level_rmax, scan, box,
                   periodic, skin, cell_start, cell_members, counts, start, out):
@@ -158,41 +178,53 @@ def search_levels(x, r, level_of, inv_width, ncell, level_offset, level_rmax, sc
     boundary cell.
     """
     n = x.shape[0]
-    n_levels = inv_width.shape[0]
     fill = out.size > 0
     b0, b1, b2 = box[0], box[1], box[2]
     p0, p1, p2 = periodic[0], periodic[1], periodic[2]
-    for i in prange(n):
-        found = 0
-        pos = start[i] if fill else 0
-        end = start[i + 1] if fill else 0
-        xi0, xi1, xi2, ri = x[i, 0], x[i, 1], x[i, 2], r[i]
-        for level in range(n_levels):
-            if not scan[level_of[i], level]:
-                continue
-            reach = (ri + level_rmax[level] + skin) * (1.0 + 1e-9)
-            n0, n1, n2 = ncell[level, 0], ncell[level, 1], ncell[level, 2]
-            lo0, k0 = _cell_range(xi0, reach, inv_width[level, 0], n0, p0)
-            lo1, k1 = _cell_range(xi1, reach, inv_width[level, 1], n1, p1)
-            lo2, k2 = _cell_range(xi2, reach, inv_width[level, 2], n2, p2)
-            if k2 == 0:
-                continue
-            c2 = _wrap(lo2, n2)
-            run = min(k2, n2 - c2)  # cells c2 .. c2 + run − 1, then 0 .. k2 − run − 1
-            for a0 in range(k0):
-                c0 = _wrap(lo0 + a0, n0)
-                for a1 in range(k1):
-                    row = level_offset[level] + (c0 * n1 + _wrap(lo1 + a1, n1)) * n2
+    n_blocks = (n + BLOCK - 1) // BLOCK
+    stride = _block_stride(n_blocks)
+    for b in prange(n_blocks):
+        block = (b * stride) % n_blocks
+        for i in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
+            _search_one(i, x, r, level_of, inv_width, ncell, level_offset, level_rmax, scan,
+                        b0, b1, b2, p0, p1, p2, skin, cell_start, cell_members, counts, start,
+                        out, fill)
+
+
+@njit(cache=True, inline="always")
+def _search_one(i, x, r, level_of, inv_width, ncell, level_offset, level_rmax, scan, b0, b1,
+                b2, p0, p1, p2, skin, cell_start, cell_members, counts, start, out, fill):
+    """The search of :func:`search_levels` for sphere i."""
+    found = 0
+    pos = start[i] if fill else 0
+    end = start[i + 1] if fill else 0
+    xi0, xi1, xi2, ri = x[i, 0], x[i, 1], x[i, 2], r[i]
+    for level in range(inv_width.shape[0]):
+        if not scan[level_of[i], level]:
+            continue
+        reach = (ri + level_rmax[level] + skin) * (1.0 + 1e-9)
+        n0, n1, n2 = ncell[level, 0], ncell[level, 1], ncell[level, 2]
+        lo0, k0 = _cell_range(xi0, reach, inv_width[level, 0], n0, p0)
+        lo1, k1 = _cell_range(xi1, reach, inv_width[level, 1], n1, p1)
+        lo2, k2 = _cell_range(xi2, reach, inv_width[level, 2], n2, p2)
+        if k2 == 0:
+            continue
+        c2 = _wrap(lo2, n2)
+        run = min(k2, n2 - c2)  # cells c2 .. c2 + run − 1, then 0 .. k2 − run − 1
+        for a0 in range(k0):
+            c0 = _wrap(lo0 + a0, n0)
+            for a1 in range(k1):
+                row = level_offset[level] + (c0 * n1 + _wrap(lo1 + a1, n1)) * n2
+                found, pos = _scan_members(
+                    i, xi0, xi1, xi2, ri, x, r, b0, b1, b2, p0, p1, p2, skin,
+                    cell_members, cell_start[row + c2], cell_start[row + c2 + run], found,
+                    pos, end, out, fill)
+                if run < k2:
                     found, pos = _scan_members(
                         i, xi0, xi1, xi2, ri, x, r, b0, b1, b2, p0, p1, p2, skin,
-                        cell_members, cell_start[row + c2], cell_start[row + c2 + run], found,
+                        cell_members, cell_start[row], cell_start[row + k2 - run], found,
                         pos, end, out, fill)
-                    if run < k2:
-                        found, pos = _scan_members(
-                            i, xi0, xi1, xi2, ri, x, r, b0, b1, b2, p0, p1, p2, skin,
-                            cell_members, cell_start[row], cell_start[row + k2 - run], found,
-                            pos, end, out, fill)
-        counts[i] = found
+    counts[i] = found
 
 
 @njit(cache=True, parallel=True)

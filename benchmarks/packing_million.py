@@ -1,0 +1,123 @@
+"""Benchmark 5: N = 10^6 spheres, radii 1–100 µm, to convergence within a wall-time budget.
+
+The system of ``packing_multiscale.py`` (2 % grains r^-3 on [20, 100] µm, fines r^-3 on
+[1, 5] µm, random start at nominal solid fraction ``--phi``, radius changes ≤ 5 %) with the
+skin ``--skin`` at a displacement cap of 0.1 µm per step. The run must end by
+``--minutes`` after the start of the script, on a machine that may be shared, so it first
+times ``--calibrate`` steps, then runs to convergence with a step limit that fits the
+remaining time at that (early, most expensive) rate × ``--step-allowance``; if the wall
+clock still runs out, the progress recorder stops the run and what it had recorded is
+reported (``"termination": "wall_time"``). Every progress line also goes to
+``--progress-log`` (JSON lines), so even a killed run leaves its converged fraction over
+time. Prints JSON: steps, wall time, s per sphere-step, peak RSS, max overlap, solid
+fraction, rattlers, converged fraction over time. Usage::
+
+    NUMBA_NUM_THREADS=2 nohup python benchmarks/packing_million.py --minutes 38 \\
+        > benchmarks/out/packing_million.json 2> benchmarks/out/packing_million.err &
+"""
+import argparse
+import json
+import re
+import resource
+import time
+from pathlib import Path
+
+import packing
+from packing_multiscale import config
+
+CAP = 0.1  # µm per step
+FIELD = re.compile(r"(\w+)=([-+0-9.eE]+|inf|nan)")
+
+
+class WallTimeUp(Exception):
+    """Raised from the progress stream once the wall-time budget is spent."""
+
+
+class ProgressRecorder:
+    """A text stream for ``packing.run``: keeps (wall s, step, fields) of every progress
+    line, appends them to a JSON-lines log, and stops the run after ``deadline``."""
+
+    def __init__(self, log_path: Path, deadline: float, t0: float):
+        self.log_path, self.deadline, self.t0 = log_path, deadline, t0
+        self.records = []
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        log_path.write_text("")
+
+    def write(self, text):
+        if not text.startswith("packing["):
+            return len(text)
+        step = int(text.split(": ", 1)[1].split("/")[0].split(",")[0])
+        record = {"wall_s": time.perf_counter() - self.t0, "step": step,
+                  **{k: float(v) for k, v in FIELD.findall(text)}}
+        self.records.append(record)
+        with self.log_path.open("a") as log:
+            log.write(json.dumps(record) + "\n")
+        if time.perf_counter() > self.deadline:
+            raise WallTimeUp(text)
+        return len(text)
+
+    def flush(self):
+        pass
+
+
+def million_config(n, phi, skin, max_steps, until="converged"):
+    return config(n, phi, max_steps, skin=skin, max_displacement=CAP / skin,
+                  attraction_range=1.0, until=until)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=1000000)
+    ap.add_argument("--phi", type=float, default=0.55)
+    ap.add_argument("--skin", type=float, default=1.0, help="µm")
+    ap.add_argument("--minutes", type=float, default=30.0, help="wall-time budget")
+    ap.add_argument("--calibrate", type=int, default=60, help="steps timed first")
+    ap.add_argument("--step-allowance", type=float, default=1.5,
+                    help="step limit = remaining time / early cost per step × this")
+    ap.add_argument("--log-interval", type=float, default=20.0)
+    ap.add_argument("--progress-log", type=Path,
+                    default=Path("benchmarks/out/packing_million_progress.jsonl"))
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    deadline = t0 + 60.0 * args.minutes
+    packing.run(million_config(12000, args.phi, args.skin, 2, "max_steps"))  # compile
+    t_cal = time.perf_counter()
+    packing.run(million_config(args.n, args.phi, args.skin, args.calibrate, "max_steps"))
+    calibration = (time.perf_counter() - t_cal) / args.calibrate  # s per step, setup included
+    max_steps = int((deadline - time.perf_counter()) / calibration * args.step_allowance)
+    recorder = ProgressRecorder(args.progress_log, deadline, t0)
+    t_run = time.perf_counter()
+    out = {"benchmark": "packing_million", "n": args.n, "phi_initial": args.phi,
+           "skin_um": args.skin, "cap_um": CAP, "calibration_s_per_step": calibration,
+           "max_steps": max_steps}
+    try:
+        p = packing.run(million_config(args.n, args.phi, args.skin, max_steps),
+                        progress_stream=recorder, log_interval=args.log_interval)
+    except WallTimeUp:
+        last = recorder.records[-1]
+        out.update({"termination": "wall_time", "converged": False, "steps": last["step"],
+                    "converged_fraction": last.get("converged"),
+                    "max_overlap": last.get("max_overlap")})
+    else:
+        info, stage = p.config["run"], p.config["run"]["stages"][0]
+        hist = p.history[stage["name"]]
+        stride = max(1, len(hist["step"]) // 40)
+        out.update({
+            "termination": stage["termination"], "converged": p.converged, "steps": p.steps,
+            "converged_fraction": stage["converged_fraction"],
+            "max_overlap": info["max_overlap"], "solid_fraction": info["solid_fraction"],
+            "rattlers": info["rattlers"], "rebuilds": stage["rebuilds"],
+            "grid_levels": stage["grid_levels"], "size_report": info["size_report"],
+            "converged_fraction_history": [[int(s), float(c)] for s, c in zip(
+                hist["step"][::stride], hist["converged_fraction"][::stride])]})
+    wall = time.perf_counter() - t_run
+    out.update({"run_seconds": wall, "s_per_sphere_step": wall / (args.n * max(out["steps"], 1)),
+                "script_seconds": time.perf_counter() - t0,
+                "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20,
+                "progress": [[round(r["wall_s"], 1), r["step"], r.get("converged")]
+                             for r in recorder.records]})
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
