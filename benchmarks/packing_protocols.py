@@ -79,7 +79,7 @@ def draw_slice(ax, p, normal: int) -> None:
     """A one-voxel slab through the box middle, perpendicular to ``normal``, coloured by type
     (0 pore, white)."""
     box = np.asarray(p.box, dtype=float)
-    h = max(p.radius.min() / 2.0, box.max() / 500.0)
+    h = np.delete(box, normal).max() / 450.0  # ~450 voxels across: fine enough, ≤ 200 kB
     lo, hi = np.zeros(3), box.copy()
     lo[normal], hi[normal] = 0.5 * box[normal] - 0.5 * h, 0.5 * box[normal] + 0.5 * h
     labels = voxelize(p.center, p.radius, box, h, types=p.type, periodic=p.periodic,
