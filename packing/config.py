@@ -711,7 +711,16 @@ class PackingConfig:
                   neighbour=neighbour, checkpoint_every=checkpoint_every)
         batches = [_inserts(f"packing.protocol[{i}]", s.get("insert"), types)
                    for i, s in enumerate(protocol_list)]
-        inserts = _resolve_insert_counts(batches, types, cfg.counts())
+        counts = cfg.counts()
+        inserts = _resolve_insert_counts(batches, types, counts)
+        inserted_types = {b.type for stage_inserts in inserts for b in stage_inserts}
+        present = sum(int(c) for t, c in enumerate(counts) if t not in inserted_types)
+        for i, stage_inserts in enumerate(inserts):
+            present += sum(b.count for b in stage_inserts)
+            if present == 0:
+                raise ConfigError(f"packing.protocol[{i}].insert", protocol_list[i].get("insert"),
+                                  "at least one sphere present in every stage (insert a "
+                                  "type here or in an earlier stage)")
         protocol = tuple(dataclasses.replace(stage, insert=insert)
                          for stage, insert in zip(protocol, inserts))
         return dataclasses.replace(cfg, protocol=protocol)

@@ -112,6 +112,8 @@ def test_walls_by_axis_name():
      "packing.protocol[0].insert.fines.count", "summing to the type's 100"),
     ({"protocol": [{"name": "a", "insert": ["fines"]}, {"name": "b", "insert": ["fines"]}]},
      "packing.protocol[1].insert.fines.count", "only one insert batch"),
+    ({"protocol": [{"name": "a"}, {"name": "b", "insert": ["grains", "fines"]}]},
+     "packing.protocol[0].insert", "at least one sphere present"),
     ({"protocol": [{"insert": {"fines": {"attempts": 0}}}]},
      "packing.protocol[0].insert.fines.attempts", ">= 1"),
     ({"protocol": [{"compaction": {"mode": "radii"}}]},
