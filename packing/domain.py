@@ -48,8 +48,10 @@ from . import neighbours
 HISTOGRAM_BINS = 256
 HISTOGRAM_ROUNDS = 3
 
-#: Cells per axis of the reach map over each rank's sub-box (:func:`select_ghosts`).
-REACH_CELLS = 8
+#: Reach map over each rank's sub-box (:func:`select_ghosts`): cells per axis such that a
+#: cell holds about this many spheres on average, at most :data:`MAX_REACH_CELLS`.
+SPHERES_PER_REACH_CELL = 50
+MAX_REACH_CELLS = 16
 
 #: Relative margin on the ghost criterion, so that rounding in the point-to-box distance
 #: can only add a ghost, never lose one.
@@ -349,75 +351,90 @@ class Halo:
 class ReachMap:
     """Where each rank's spheres are and how far they reach, gathered from every rank.
 
-    Rank b's cells are ``cell_start[b]:cell_start[b + 1]``; cell c holds spheres with
-    centres in ``[cell_lo[c], cell_hi[c]]`` and radii up to ``cell_rmax[c]``. ``rank_lo``
-    and ``rank_hi`` bound all of rank b's cells, ``rank_rmax`` their largest radius.
+    Rank b's cells are rows ``cell_start[b]:cell_start[b + 1]``; cell c holds spheres with
+    centres in ``[cell_lo[c], cell_hi[c]]`` and radii up to ``cell_rmax[c]``. Only cells that
+    a sphere of another rank may reach are listed. ``own_cell[i]`` is the row (among this
+    rank's) of owned sphere i's cell, −1 if its cell is not listed: then it is nobody's ghost.
     """
 
     cell_start: np.ndarray
     cell_lo: np.ndarray
     cell_hi: np.ndarray
     cell_rmax: np.ndarray
-    rank_lo: np.ndarray
-    rank_hi: np.ndarray
-    rank_rmax: np.ndarray
+    own_cell: np.ndarray
+
+
+@njit(cache=True)
+def _bin_cells(x, r, lo, hi, cells):
+    """Dense cell (``cells``³ over [lo, hi], edge cells catching what lies outside) of each
+    centre, and per cell the bounding box of its centres and its largest radius (+inf/−inf
+    bounds and −inf radius for an empty cell)."""
+    n_cells = cells * cells * cells
+    cell_of = np.empty(x.shape[0], dtype=np.int64)
+    cell_lo = np.full((n_cells, 3), np.inf)
+    cell_hi = np.full((n_cells, 3), -np.inf)
+    cell_rmax = np.full(n_cells, -np.inf)
+    for i in range(x.shape[0]):
+        key = 0
+        for a in range(3):
+            extent = hi[a] - lo[a]
+            c = int(math.floor((x[i, a] - lo[a]) / extent * cells)) if extent > 0 else 0
+            key = key * cells + min(max(c, 0), cells - 1)
+        cell_of[i] = key
+        for a in range(3):
+            cell_lo[key, a] = min(cell_lo[key, a], x[i, a])
+            cell_hi[key, a] = max(cell_hi[key, a], x[i, a])
+        cell_rmax[key] = max(cell_rmax[key], r[i])
+    return cell_of, cell_lo, cell_hi, cell_rmax
+
+
+def reach_cells(n_owned: int) -> int:
+    """Cells per axis of a reach map over ``n_owned`` spheres (at least 1)."""
+    return int(np.clip(np.floor(np.cbrt(n_owned / SPHERES_PER_REACH_CELL)), 1,
+                       MAX_REACH_CELLS))
 
 
 def reach_map(comm, x: np.ndarray, r: np.ndarray, lo, hi, box, periodic, skin: float,
-              cells: int = REACH_CELLS) -> ReachMap:
+              cells: int | None = None) -> ReachMap:
     """Gather every rank's reach map (collective).
 
     Each rank bins its owned centres into ``cells``³ cells over its sub-box ``[lo, hi]``
     and keeps, per occupied cell, the bounding box of the centres and the largest radius.
     Cells that no sphere outside the sub-box can reach (more than
-    ``r_cell + r_max + skin`` inside every face shared with another rank) are dropped.
-    ``cells=1`` gives the classic halo sized by the rank's largest sphere, for comparison.
+    ``r_cell + r_max + skin`` inside every face shared with another rank) are dropped: by
+    symmetry their spheres reach no other rank either. ``cells`` per axis defaults to
+    :func:`reach_cells`; ``cells=1`` gives the classic halo sized by the rank's largest
+    sphere, for comparison.
     """
-    x = np.asarray(x, dtype=float)
-    r = np.asarray(r, dtype=float)
+    x = np.ascontiguousarray(x, dtype=float)
+    r = np.ascontiguousarray(r, dtype=float)
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     box = np.asarray(box, dtype=float)
     periodic = np.asarray(periodic, dtype=bool)
     r_max = np.array([r.max(initial=0.0)])
     comm.Allreduce(MPI.IN_PLACE, r_max, op=MPI.MAX)
-    extent = np.where(hi > lo, hi - lo, 1.0)
-    index = np.clip(np.floor((x - lo) / extent * cells), 0, cells - 1).astype(np.int64)
-    key = (index[:, 0] * cells + index[:, 1]) * cells + index[:, 2]
-    order = np.argsort(key, kind="stable")
-    first = np.flatnonzero(np.diff(key[order], prepend=-1)) if key.size else np.zeros(0, int)
-    if first.size:
-        cell_lo = np.minimum.reduceat(x[order], first, axis=0)
-        cell_hi = np.maximum.reduceat(x[order], first, axis=0)
-        cell_rmax = np.maximum.reduceat(r[order], first)
-    else:
-        cell_lo, cell_hi, cell_rmax = np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+    cells = reach_cells(x.shape[0]) if cells is None else cells
+    cell_of, cell_lo, cell_hi, cell_rmax = _bin_cells(x, r, lo, hi, cells)
     # faces with another rank behind them: inside the box, or periodic and not the whole axis
     whole = periodic & (lo == 0.0) & (hi == box)
     open_lo = ~whole & (periodic | (lo > 0.0))
     open_hi = ~whole & (periodic | (hi < box))
     reach = (cell_rmax + r_max[0] + skin)[:, None]
-    keep = np.any((open_lo & (cell_lo - reach < lo)) | (open_hi & (cell_hi + reach > hi)),
-                  axis=1)
+    keep = (cell_rmax > -np.inf) & np.any((open_lo & (cell_lo - reach < lo))
+                                          | (open_hi & (cell_hi + reach > hi)), axis=1)
+    row_of_cell = np.full(keep.size, -1, dtype=np.int64)
+    row_of_cell[keep] = np.arange(np.count_nonzero(keep))
     mine = np.hstack([cell_lo[keep], cell_hi[keep], cell_rmax[keep, None]])
     counts = np.empty(comm.Get_size(), dtype=np.int64)
     comm.Allgather(np.array([mine.shape[0]], dtype=np.int64), counts)
     table = np.empty((int(counts.sum()), 7))
     displs = np.concatenate([[0], np.cumsum(counts * 7)[:-1]])
     comm.Allgatherv(np.ascontiguousarray(mine), [table, (counts * 7, displs), MPI.DOUBLE])
-    cell_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    n_ranks = counts.size
-    rank_lo = np.full((n_ranks, 3), np.inf)
-    rank_hi = np.full((n_ranks, 3), -np.inf)
-    rank_rmax = np.full(n_ranks, -np.inf)
-    for b in range(n_ranks):
-        rows = table[cell_start[b]:cell_start[b + 1]]
-        if rows.size:
-            rank_lo[b], rank_hi[b] = rows[:, :3].min(axis=0), rows[:, 3:6].max(axis=0)
-            rank_rmax[b] = rows[:, 6].max()
-    return ReachMap(cell_start=cell_start, cell_lo=np.ascontiguousarray(table[:, :3]),
+    return ReachMap(cell_start=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+                    cell_lo=np.ascontiguousarray(table[:, :3]),
                     cell_hi=np.ascontiguousarray(table[:, 3:6]),
-                    cell_rmax=np.ascontiguousarray(table[:, 6]), rank_lo=rank_lo,
-                    rank_hi=rank_hi, rank_rmax=rank_rmax)
+                    cell_rmax=np.ascontiguousarray(table[:, 6]),
+                    own_cell=row_of_cell[cell_of])
 
 
 @njit(cache=True, inline="always")
@@ -434,63 +451,109 @@ def _gap(xa, lo, hi, length, periodic):
 
 
 @njit(cache=True, inline="always")
-def _box_distance2(x, i, lo, hi, b, box, periodic):
-    d2 = 0.0
-    for a in range(3):
-        g = _gap(x[i, a], lo[b, a], hi[b, a], box[a], periodic[a])
-        d2 += g * g
-    return d2
+def _interval_gap(lo_a, hi_a, lo_b, hi_b, length, periodic):
+    """Distance along one axis between the intervals [lo_a, hi_a] and [lo_b, hi_b]."""
+    if hi_a < lo_b:
+        g = lo_b - hi_a
+        return min(g, lo_a + length - hi_b) if periodic else g
+    if hi_b < lo_a:
+        g = lo_a - hi_b
+        return min(g, lo_b + length - hi_a) if periodic else g
+    return 0.0
 
 
 @njit(cache=True, parallel=True)
-def ghost_mask(x, r, rank, cell_start, cell_lo, cell_hi, cell_rmax, rank_lo, rank_hi,
-               rank_rmax, box, periodic, skin, margin):
-    """``mask[i, b]`` = 1 when sphere i (owned by ``rank``) lies within
-    r_i + r_max(cell) + skin of some cell of rank b ≠ ``rank`` (per-rank bounding boxes
-    first, to skip far ranks)."""
+def candidate_cells(own_lo, own_hi, own_rmax, rank, cell_start, cell_lo, cell_hi, cell_rmax,
+                    box, periodic, skin, margin):
+    """For each of this rank's cells a, the other ranks' cells c a sphere of a may reach:
+    box-to-box distance below r_max(a) + r_max(c) + skin. CSR: ``(start, cells)``; two
+    passes (count, fill), so memory stays proportional to the candidates."""
+    n_own = own_lo.shape[0]
+    counts = np.zeros(n_own, dtype=np.int64)
+    start = np.zeros(n_own + 1, dtype=np.int64)
+    out = np.empty(0, dtype=np.int64)
+    scale = (1.0 + margin) ** 2
+    for fill in range(2):
+        if fill:
+            for a in range(n_own):
+                start[a + 1] = start[a] + counts[a]
+            out = np.empty(start[n_own], dtype=np.int64)
+        for a in prange(n_own):
+            found = 0
+            for c in range(cell_lo.shape[0]):
+                if cell_start[rank] <= c < cell_start[rank + 1]:
+                    continue
+                d2 = 0.0
+                for k in range(3):
+                    g = _interval_gap(own_lo[a, k], own_hi[a, k], cell_lo[c, k], cell_hi[c, k],
+                                      box[k], periodic[k])
+                    d2 += g * g
+                reach = own_rmax[a] + cell_rmax[c] + skin
+                if d2 < reach * reach * scale:
+                    if fill:
+                        out[start[a] + found] = c
+                    found += 1
+            counts[a] = found
+    return start, out
+
+
+@njit(cache=True, parallel=True)
+def ghost_mask(x, r, own_cell, candidate_start, candidates, cell_rank, cell_lo, cell_hi,
+               cell_rmax, n_ranks, box, periodic, skin, margin):
+    """``mask[i, b]`` = 1 when sphere i lies within r_i + r_max(c) + skin of a candidate
+    cell c (of rank ``cell_rank[c]``) of its own cell ``own_cell[i]`` (−1: no candidates)."""
     n = x.shape[0]
-    n_ranks = rank_lo.shape[0]
     mask = np.zeros((n, n_ranks), dtype=np.uint8)
     scale = (1.0 + margin) ** 2
     for i in prange(n):
-        for b in range(n_ranks):
-            if b == rank or cell_start[b + 1] == cell_start[b]:
+        a = own_cell[i]
+        if a < 0:
+            continue
+        for m in range(candidate_start[a], candidate_start[a + 1]):
+            c = candidates[m]
+            b = cell_rank[c]
+            if mask[i, b]:
                 continue
-            reach = r[i] + rank_rmax[b] + skin
-            if _box_distance2(x, i, rank_lo, rank_hi, b, box, periodic) >= reach * reach * scale:
-                continue
-            for c in range(cell_start[b], cell_start[b + 1]):
-                reach = r[i] + cell_rmax[c] + skin
-                if _box_distance2(x, i, cell_lo, cell_hi, c, box, periodic) \
-                        < reach * reach * scale:
-                    mask[i, b] = 1
-                    break
+            d2 = 0.0
+            for k in range(3):
+                g = _gap(x[i, k], cell_lo[c, k], cell_hi[c, k], box[k], periodic[k])
+                d2 += g * g
+            reach = r[i] + cell_rmax[c] + skin
+            if d2 < reach * reach * scale:
+                mask[i, b] = 1
     return mask
 
 
 def select_ghosts(comm, x: np.ndarray, r: np.ndarray, partition: Partition, box, periodic,
-                  skin: float, cells: int = REACH_CELLS) -> Halo:
+                  skin: float, cells: int | None = None) -> Halo:
     """The halo for the current owned spheres (collective).
 
     Sphere j owned here is sent to rank b when it lies within ``r_j + r_max + skin`` of a
     cell of b's reach map (:func:`reach_map`), which holds every j with a partner i of b at
-    d_ij < r_i + r_j + skin: the pairs of the serial Verlet list. On a periodic axis the
+    d_ij < r_i + r_j + skin: the pairs of the serial Verlet list. Only the cells of b that
+    j's own cell can reach are tested (:func:`candidate_cells`). On a periodic axis the
     distance is taken over the images, and the ghost keeps its wrapped position.
     """
-    rank = comm.Get_rank()
+    rank, n_ranks = comm.Get_rank(), comm.Get_size()
     box = np.asarray(box, dtype=float)
     periodic = np.asarray(periodic, dtype=np.bool_)
     x = np.ascontiguousarray(x, dtype=float)
     r = np.ascontiguousarray(r, dtype=float)
     reach = reach_map(comm, x, r, partition.lo[rank], partition.hi[rank], box, periodic, skin,
                       cells)
-    mask = ghost_mask(x, r, rank, reach.cell_start, reach.cell_lo, reach.cell_hi,
-                      reach.cell_rmax, reach.rank_lo, reach.rank_hi, reach.rank_rmax, box,
-                      periodic, float(skin), _GHOST_MARGIN)
+    mine = slice(reach.cell_start[rank], reach.cell_start[rank + 1])
+    candidate_start, candidates = candidate_cells(
+        reach.cell_lo[mine], reach.cell_hi[mine], reach.cell_rmax[mine], rank,
+        reach.cell_start, reach.cell_lo, reach.cell_hi, reach.cell_rmax, box, periodic,
+        float(skin), _GHOST_MARGIN)
+    cell_rank = np.repeat(np.arange(n_ranks), np.diff(reach.cell_start))
+    mask = ghost_mask(x, r, reach.own_cell, candidate_start, candidates, cell_rank,
+                      reach.cell_lo, reach.cell_hi, reach.cell_rmax, n_ranks, box, periodic,
+                      float(skin), _GHOST_MARGIN)
     target, index = np.nonzero(mask.T)  # grouped by destination, owned order inside
-    send_counts = np.bincount(target, minlength=comm.Get_size()).astype(np.int64)
+    send_counts = np.bincount(target, minlength=n_ranks).astype(np.int64)
     recv_counts = _exchange_counts(comm, send_counts)
-    source = np.repeat(np.arange(comm.Get_size(), dtype=np.int32), recv_counts)
+    source = np.repeat(np.arange(n_ranks, dtype=np.int32), recv_counts)
     return Halo(comm=comm, n_owned=x.shape[0], send_index=index.astype(np.int64),
                 send_counts=send_counts, recv_counts=recv_counts, source=source)
 
@@ -539,7 +602,7 @@ class LocalSpheres:
 
 def localize(comm, partition: Partition, x: np.ndarray, r: np.ndarray, typ: np.ndarray, box,
              periodic, skin: float, grid: str = "hierarchical", ratio: float = 2.0,
-             cells: int = REACH_CELLS) -> LocalSpheres:
+             cells: int | None = None) -> LocalSpheres:
     """Halo, local arrays and Verlet list for the owned spheres ``x, r, typ`` (collective):
     :func:`select_ghosts`, :meth:`Halo.extend` and :func:`build_local` in one call."""
     halo = select_ghosts(comm, x, r, partition, box, periodic, skin, cells)

@@ -11,7 +11,7 @@ CONTACT_TOLERANCE = 0.0
 PUSH = 0.2
 
 
-def polydisperse(seed, periodic, n_fines=8000, n_large=8, box=36.0, sediment=False):
+def polydisperse(seed, periodic, n_fines=6000, n_large=8, box=36.0, sediment=False):
     """Fines (r 0.2-0.4 µm) and a few large spheres (r 4-8 µm): radius ratio up to 40.
 
     ``box`` is an edge length or three. With ``sediment`` the fines are piled up at the
@@ -41,7 +41,7 @@ def required_ghosts(x, r, owner, rank, box, periodic, skin):
     mine = np.flatnonzero(owner == rank)
     others = np.flatnonzero(owner != rank)
     needed = np.zeros(others.size, dtype=bool)
-    for chunk in np.array_split(mine, max(1, mine.size // 500)):
+    for chunk in np.array_split(mine, max(1, mine.size // 250)):
         d = min_image(x[chunk, None, :] - x[None, others, :], box, periodic)
         dist = np.sqrt(np.sum(d * d, axis=2))
         needed |= np.any(dist < r[chunk, None] + r[None, others] + skin, axis=0)
@@ -69,6 +69,12 @@ def ghost_mask(x, r, rank, cell_start, cell_lo, cell_hi, cell_rmax, box, periodi
                 if d < r[i] + cell_rmax[c] + skin:
                     mask[i, b] = 1
     return mask
+
+
+def bin_cells(x, lo, hi, cells):
+    """Linear index of the cell of each centre among cells³ over [lo, hi] (clipped)."""
+    index = np.clip(np.floor((x - lo) / (hi - lo) * cells), 0, cells - 1).astype(int)
+    return (index[:, 0] * cells + index[:, 1]) * cells + index[:, 2]
 
 
 def in_sub_box(x, lo, hi):

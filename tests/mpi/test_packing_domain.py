@@ -62,29 +62,48 @@ def test_balance_by_work_shares_the_weight_of_a_sedimented_pile():
 
 
 @pytest.mark.parametrize("periodic", [[True, True, True], [False, True, False]])
-def test_ghost_mask_matches_the_reference(rng, periodic):
-    n, n_ranks, box = 150, 4, np.array([20.0, 16.0, 12.0])
+def test_ghost_mask_through_candidate_cells_matches_the_all_cells_reference(rng, periodic):
+    n, n_ranks, rank, box = 300, 4, 2, np.array([20.0, 16.0, 12.0])
     periodic = np.array(periodic)
     x, r = rng.random((n, 3)) * box, rng.uniform(0.1, 2.0, n)
-    cells = 12
-    corner = rng.random((cells, 3)) * box
-    cell_lo = corner
-    cell_hi = np.minimum(corner + rng.random((cells, 3)) * 3.0, box)
-    cell_rmax = rng.uniform(0.1, 3.0, cells)
-    cell_start = np.array([0, 3, 3, 8, 12])
-    rank_lo = np.array([cell_lo[a:b].min(axis=0) if b > a else np.full(3, np.inf)
-                        for a, b in zip(cell_start[:-1], cell_start[1:])])
-    rank_hi = np.array([cell_hi[a:b].max(axis=0) if b > a else np.full(3, -np.inf)
-                        for a, b in zip(cell_start[:-1], cell_start[1:])])
-    rank_rmax = np.array([cell_rmax[a:b].max(initial=-np.inf)
-                          for a, b in zip(cell_start[:-1], cell_start[1:])])
-    for rank in range(n_ranks):
-        fast = domain.ghost_mask(x, r, rank, cell_start, cell_lo, cell_hi, cell_rmax, rank_lo,
-                                 rank_hi, rank_rmax, box, periodic, 0.3, 0.0)
-        slow = naive.ghost_mask(x, r, rank, cell_start, cell_lo, cell_hi, cell_rmax, box,
-                                periodic, 0.3)
-        np.testing.assert_array_equal(fast, slow)
-        assert 0 < fast.sum() < fast.size
+    # this rank's cells: slabs across x (some spheres unlisted: -1)
+    own_cell = np.where(rng.random(n) < 0.1, -1, np.floor(x[:, 0] / box[0] * 6).astype(int))
+    groups = [np.flatnonzero(own_cell == a) for a in range(6)]
+    own_lo = np.array([x[g].min(axis=0) for g in groups])
+    own_hi = np.array([x[g].max(axis=0) for g in groups])
+    own_rmax = np.array([r[g].max() for g in groups])
+    # the other ranks' cells (rank 2 has none listed in the table: its own are apart)
+    corner = rng.random((14, 3)) * box
+    cell_lo, cell_hi = corner, np.minimum(corner + rng.random((14, 3)) * 3.0, box)
+    cell_rmax = rng.uniform(0.1, 3.0, 14)
+    cell_start = np.array([0, 4, 4, 4, 14])
+    cell_rank = np.repeat(np.arange(n_ranks), np.diff(cell_start))
+    start, candidates = domain.candidate_cells(own_lo, own_hi, own_rmax, rank, cell_start,
+                                               cell_lo, cell_hi, cell_rmax, box, periodic,
+                                               0.3, 0.0)
+    fast = domain.ghost_mask(x, r, own_cell, start, candidates, cell_rank, cell_lo, cell_hi,
+                             cell_rmax, n_ranks, box, periodic, 0.3, 0.0)
+    slow = naive.ghost_mask(x, r, rank, cell_start, cell_lo, cell_hi, cell_rmax, box,
+                            periodic, 0.3)
+    listed = own_cell >= 0
+    np.testing.assert_array_equal(fast[listed], slow[listed])
+    assert not fast[~listed].any()
+    assert 0 < fast.sum() and candidates.size < len(groups) * cell_lo.shape[0]
+
+
+def test_cell_binning_matches_the_reference(rng):
+    x, r = rng.random((500, 3)) * 10.0 - 1.0, rng.uniform(0.1, 1.0, 500)
+    lo, hi = np.array([0.0, 2.0, 1.0]), np.array([8.0, 8.0, 9.0])
+    cell_of, cell_lo, cell_hi, cell_rmax = domain._bin_cells(x, r, lo, hi, 4)
+    expected = naive.bin_cells(x, lo, hi, 4)
+    np.testing.assert_array_equal(cell_of, expected)
+    for c in np.unique(expected):
+        members = expected == c
+        np.testing.assert_array_equal(cell_lo[c], x[members].min(axis=0))
+        np.testing.assert_array_equal(cell_hi[c], x[members].max(axis=0))
+        assert cell_rmax[c] == r[members].max()
+    empty = np.setdiff1d(np.arange(64), expected)
+    assert np.all(cell_rmax[empty] == -np.inf)
 
 
 def test_single_rank_layer_equals_the_serial_kernels():
