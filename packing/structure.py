@@ -94,7 +94,7 @@ def _check_reach(packing: Packing, reach: float, key: str) -> None:
                                           f"periodic edge ({half:g} µm)")
 
 
-def _ball_pairs(tree_points, tree, x, reach):
+def _ball_pairs(tree, x, reach):
     """(row into x, index into tree points) of every pair closer than ``reach`` (per row)."""
     lists = tree.query_ball_point(x, reach, return_sorted=False)
     lengths = np.fromiter((len(item) for item in lists), dtype=np.int64, count=len(lists))
@@ -256,7 +256,7 @@ def radial_distribution(packing: Packing, type_a, type_b, bins=100, r_max=None,
         shells = 4.0 * np.pi / 3.0 * np.diff(edges ** 3)
         expected = n_ref * (rb.size - (a == b)) / volume * shells
     else:
-        rows, cols = _ball_pairs(xb, tree_b, xa[reference], reach[reference])
+        rows, cols = _ball_pairs(tree_b, xa[reference], reach[reference])
         ref_index = np.flatnonzero(in_a)[reference]
         partner_index = np.flatnonzero(in_b)[cols]
         keep = ref_index[rows] != partner_index
@@ -313,7 +313,7 @@ def _nearest_surface(x_from, r_from, x_to, r_to, box, periodic, tree_to, exclude
         dist = np.where(self_first, dist[:, 1], dist[:, 0])
         idx = np.where(self_first, idx[:, 1], idx[:, 0])
     bound = dist - r_to[idx]
-    rows, cols = _ball_pairs(x_to, tree_to, x_from, bound + r_to.max() + 1e-9 * r_to.max())
+    rows, cols = _ball_pairs(tree_to, x_from, bound + r_to.max() + 1e-9 * r_to.max())
     if exclude is not None:
         keep = cols != exclude[rows]
         rows, cols = rows[keep], cols[keep]
