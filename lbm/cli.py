@@ -1,4 +1,5 @@
-"""``python -m lbm IMAGE.h5 --axis x [--config STUDY.yaml] -o permeability.json [--flow flow.h5]``."""
+"""``python -m lbm IMAGE.h5 --axis x [--config STUDY.yaml] -o permeability.json [--flow flow.h5]
+[--bounce-back cli --packing PACKING.h5]``."""
 from __future__ import annotations
 
 import argparse
@@ -11,6 +12,7 @@ from pipeline_common import ConfigError, InputFileError, ResourceError, file_sha
 
 from .config import AXES, PRECISIONS, LBMConfig
 from .lattice import COLLISIONS
+from .walls import BOUNCE_BACKS
 
 _MPI_ENV = ("PMI_SIZE", "PMI_RANK", "OMPI_COMM_WORLD_SIZE", "PMIX_RANK")
 
@@ -26,6 +28,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--flow", help="also write the velocity field to this flow.h5")
     p.add_argument("--collision", choices=COLLISIONS)
     p.add_argument("--precision", choices=PRECISIONS)
+    p.add_argument("--bounce-back", choices=BOUNCE_BACKS,
+                   help="no-slip scheme (lbm.bounce_back); 'cli' and 'bouzidi' need --packing")
+    p.add_argument("--packing", help="packing.h5 the image was voxelized from: exact wall "
+                   "positions for interpolated bounce-back")
     p.add_argument("--tolerance", type=float)
     p.add_argument("--max-steps", type=int)
     p.add_argument("--checkpoint", help="write checkpoints here (every lbm.checkpoint_every steps and at the end)")
@@ -54,18 +60,28 @@ def main(argv=None) -> int:
     try:
         config = LBMConfig.from_file(args.config) if args.config else LBMConfig()
         overrides = {k: v for k, v in dict(collision=args.collision, precision=args.precision,
-                                           tolerance=args.tolerance, max_steps=args.max_steps).items()
+                                           tolerance=args.tolerance, max_steps=args.max_steps,
+                                           bounce_back=args.bounce_back).items()
                      if v is not None}
         if args.axis:
             overrides["axis"] = (args.axis,)
         config = config.replace(**overrides)
         if len(config.axis) != 1:
             raise ConfigError("lbm.axis", list(config.axis), "a single axis for one output file; give --axis")
+        if config.bounce_back != "halfway" and not args.packing:
+            raise ConfigError("lbm.bounce_back", config.bounce_back,
+                              "'halfway' for an image without its packing (micro-CT), or give "
+                              "--packing PACKING.h5 for the exact wall positions")
         image = read_image(args.image)
+        spheres = None
+        if args.packing and config.bounce_back != "halfway":
+            from .io import spheres_in_voxels
+
+            spheres = spheres_in_voxels(args.packing, image, args.image)
         comm = _communicator()
         result = permeability(image.solid, image.voxel_size, config.axis[0], config=config,
                               periodic=image.periodic, comm=comm, return_velocity=bool(args.flow),
-                              checkpoint=args.checkpoint, resume=args.resume)
+                              checkpoint=args.checkpoint, resume=args.resume, spheres=spheres)
     except (ConfigError, InputFileError, ResourceError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -77,6 +93,7 @@ def main(argv=None) -> int:
     source = file_sha256(args.image)
     record = result.to_json_dict()
     record.update(source=source, image=os.path.abspath(args.image),
+                  packing=os.path.abspath(args.packing) if spheres is not None else "",
                   config=json.dumps(config.to_dict()), versions=json.dumps(versions()))
     write_json_atomic(record, args.output)
     if args.flow:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import h5py
 import numpy as np
 
-from pipeline_common import InputFileError, atomic_path, open_hdf5, versions
+from pipeline_common import InputFileError, atomic_path, file_sha256, open_hdf5, versions
 
 FLOW_FORMAT = "flow.h5/1"
 CHECKPOINT_FORMAT = "lbm-checkpoint/1"
@@ -38,6 +38,36 @@ def geometry_fingerprint(solid: np.ndarray, settings: dict) -> str:
     digest.update(repr(solid.shape).encode())
     digest.update(json.dumps({k: settings[k] for k in FINGERPRINT_KEYS}, sort_keys=True).encode())
     return digest.hexdigest()
+
+
+def spheres_in_voxels(packing_path, image, image_path=None) -> tuple[np.ndarray, np.ndarray]:
+    """The spheres of a ``packing.h5`` that reach an image, in the image's voxel units.
+
+    Periodic copies across the packing's box are included where they reach the image
+    (plus a 3-voxel margin); centres become ``(c − origin) / voxel_size``, radii
+    ``r / voxel_size``, the frame of ``lbm.permeability(spheres=...)``.
+
+    Raises
+    ------
+    pipeline_common.InputFileError
+        If the packing is unreadable, or ``image_path``'s ``source`` attribute (the
+        sha256 of the packing it was voxelized from) names another file.
+    """
+    from packing import io as packing_io
+    from voxelize.grid import sphere_images, validate_spheres
+
+    source = image.attrs.get("source")
+    if image_path is not None and source and source != file_sha256(packing_path):
+        raise InputFileError(packing_path, f"is not the packing {image_path} was voxelized from "
+                                           "(its sha256 differs from the image's source)")
+    packing = packing_io.read(packing_path)
+    h = float(image.voxel_size)
+    lo = np.asarray(image.origin, dtype=float) - 3 * h
+    hi = np.asarray(image.origin, dtype=float) + (np.asarray(image.labels.shape) + 3) * h
+    center, radius, labels = validate_spheres(packing.center, packing.radius)
+    copies = sphere_images(center, radius, labels, packing.box, packing.periodic, lo, hi)
+    centres = (np.stack([copies.cx, copies.cy, copies.cz], axis=1) - image.origin) / h
+    return centres, copies.radius / h
 
 
 def write_flow(path, result, pore: np.ndarray, *, source: str = "", config: dict | None = None) -> None:

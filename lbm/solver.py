@@ -409,7 +409,8 @@ def permeability(solid, voxel_size=1.0, axis=0, *, config: LBMConfig | None = No
                         tolerance=config.tolerance, window=config.window, max_steps=config.max_steps,
                         ranks=size, bounce_back=config.bounce_back,
                         wall_links=allsum(state.links.size),
-                        halfway_fallbacks=allsum(state.links.halfway_fallbacks))
+                        links_without_distance=allsum(state.links.missing_distance),
+                        links_without_second_node=allsum(state.links.missing_second_node))
     fingerprint = lbm_io.geometry_fingerprint(geometry.solid, settings_out)
     history = []
     if resume is not None:

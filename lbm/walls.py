@@ -87,16 +87,20 @@ class WallLinks:
     coef : ndarray, shape (n, 3)
         (κ₁, κ₀, κ₋₁), see the module notes.
     distance : ndarray, shape (n,)
-        Wall distance δ of each link (½ where it fell back to halfway).
-    halfway_fallbacks : int
-        Links left at halfway bounce-back (no wall distance, or no second fluid node).
+        Wall distance δ of each link (½ where none was known).
+    missing_distance : int
+        Links without a wall distance in (0, 1] (halfway bounce-back there).
+    missing_second_node : int
+        Links whose scheme needs the fluid node x − c_q, which is solid (a one-voxel
+        gap): halfway bounce-back there.
     """
 
     cell: np.ndarray
     population: np.ndarray
     coef: np.ndarray
     distance: np.ndarray
-    halfway_fallbacks: int = 0
+    missing_distance: int = 0
+    missing_second_node: int = 0
 
     @classmethod
     def none(cls) -> "WallLinks":
@@ -137,9 +141,10 @@ def wall_links(domain, scheme: str, distance_of) -> WallLinks:
     distance = np.where(unknown, 0.5, distance)
     has_second = domain.upstream[towards, cell] >= 0
     coef = link_coefficients(scheme, distance, has_second)
-    halfway = unknown | (needs_second_node(scheme, distance) & ~has_second)
+    lacking = ~unknown & needs_second_node(scheme, distance) & ~has_second
     return WallLinks(cell=cell, population=population, coef=coef, distance=distance,
-                     halfway_fallbacks=int(np.count_nonzero(halfway)))
+                     missing_distance=int(np.count_nonzero(unknown)),
+                     missing_second_node=int(np.count_nonzero(lacking)))
 
 
 class SphereWalls:

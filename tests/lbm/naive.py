@@ -73,3 +73,20 @@ def stream(f_post, solid):
 def step(f, solid, collide):
     """One collide-and-stream step of the dense lattice."""
     return stream(collide(f), solid)
+
+
+def stream_interpolated(f_post, solid, kappa):
+    """Streaming with linear interpolated bounce-back, straight from its definition.
+
+    ``kappa`` (3, 19, nx, ny, nz): for a fluid cell x whose population r would come from
+    a solid cell, f_r(x) = κ₁ f*_q(x) + κ₀ f*_q(x − c_q) + κ₋₁ f*_r(x) with q = opp(r),
+    all post-collision values of the same step (κ indexed [:, r, x]).
+    """
+    out = stream(f_post, solid)
+    for r, c in enumerate(VELOCITIES):
+        q = OPPOSITE[r]
+        from_solid = np.roll(solid, shift=tuple(c), axis=(0, 1, 2)) & ~solid
+        behind = np.roll(f_post[q], shift=tuple(VELOCITIES[q]), axis=(0, 1, 2))
+        value = kappa[0, r] * f_post[q] + kappa[1, r] * behind + kappa[2, r] * f_post[r]
+        out[r][from_solid] = value[from_solid]
+    return out

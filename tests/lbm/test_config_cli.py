@@ -119,6 +119,12 @@ for boundary in ("periodic", "pressure"):
     r = permeability(solid, axis="x", boundary=boundary, comm=comm, streaming="two-lattice",
                      tolerance=1e-7, progress=False, return_velocity=True)
     out[boundary] = [r.k_lattice, r.steps, float(np.abs(r.velocity).sum())]
+spheres = (np.array([[3.0, 4.0, 4.5], [10.5, 2.0, 6.0]]), np.array([2.6, 3.1]))
+walls = (np.linalg.norm(np.indices((14, 9, 8)).reshape(3, -1).T[:, None] + 0.5
+         - [[3.0, 4.0, 4.5], [10.5, 2.0, 6.0]], axis=2) <= [2.6, 3.1]).any(axis=1).reshape(14, 9, 8)
+r = permeability(walls, axis="x", boundary="mirror", comm=comm, streaming="two-lattice", periodic=False,
+                 bounce_back="cli", spheres=spheres, tolerance=1e-7, progress=False, return_velocity=True)
+out["cli"] = [r.k_lattice, r.steps, float(np.abs(r.velocity).sum())]
 if comm.rank == 0:
     json.dump(out, open(sys.argv[1], "w"))
 """
@@ -138,7 +144,7 @@ def _run_ranks(tmp_path, ranks):
 @pytest.mark.mpi
 def test_one_and_two_ranks_give_the_same_permeability(tmp_path):
     one, two = _run_ranks(tmp_path, 1), _run_ranks(tmp_path, 2)
-    for boundary in ("periodic", "pressure"):
+    for boundary in ("periodic", "pressure", "cli"):
         assert two[boundary][1] == one[boundary][1]
         assert two[boundary][0] == pytest.approx(one[boundary][0], rel=1e-12)
         assert two[boundary][2] == pytest.approx(one[boundary][2], rel=1e-12)
