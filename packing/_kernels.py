@@ -233,24 +233,26 @@ def full_lists(slots, slot_start, counts, level_of):
 
     Sphere i's own partners are ``slots[slot_start[i]:slot_start[i] + counts[i]]``; each
     pair across levels (found from one side only) is also added to the other sphere's
-    list, after its own partners (in index order, so the result is deterministic). The copy of the own
-    partners runs in parallel; the mirror of cross-level pairs is one serial pass over them.
+    list, after its own partners (in index order, so the result is deterministic). The copy
+    of the own partners runs in parallel; the mirror of cross-level pairs is one serial pass
+    over them.
     """
     n = counts.size
-    degree = counts.copy()
+    start = np.zeros(n + 1, dtype=np.int64)  # first the mirrored pairs per sphere
     for i in range(n):
         for m in range(slot_start[i], slot_start[i] + counts[i]):
             j = slots[m]
             if level_of[j] != level_of[i]:
-                degree[j] += 1
-    start = np.zeros(n + 1, dtype=np.int64)
-    start[1:] = np.cumsum(degree)
+                start[j + 1] += 1
+    fill = np.empty(n, dtype=np.int64)  # then where each sphere's mirrored pairs go
+    for i in range(n):
+        fill[i] = start[i] + counts[i]
+        start[i + 1] += fill[i]
     nbr = np.empty(start[n], dtype=np.int32)
-    for i in prange(n):
+    for i in prange(n):  # the only parallel region: copy the own partners
         offset = start[i] - slot_start[i]
         for m in range(slot_start[i], slot_start[i] + counts[i]):
             nbr[offset + m] = slots[m]
-    fill = start[:n] + counts
     for i in range(n):
         for m in range(slot_start[i], slot_start[i] + counts[i]):
             j = slots[m]
@@ -286,86 +288,90 @@ def forces(x, r, typ, sigma_max_t, k_t, require_contact_t, start, nbr, box, peri
     n = x.shape[0]
     n_converged = 0
     max_overlap = 0.0
-    for i in prange(n):
-        ti = typ[i]
-        smax = sigma_max_t[ti]
-        ki = k_t[ti]
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        sig_max = -np.inf
-        best_gap = attraction_range
-        best_j = -1
-        for m in range(start[i], start[i + 1]):
-            j = nbr[m]
-            dx = _min_image(x[i, 0] - x[j, 0], box[0], periodic[0])
-            dy = _min_image(x[i, 1] - x[j, 1], box[1], periodic[1])
-            dz = _min_image(x[i, 2] - x[j, 2], box[2], periodic[2])
-            rsum = r[i] + r[j]
-            d2 = dx * dx + dy * dy + dz * dz
-            reach = rsum + attraction_range
-            if d2 >= reach * reach:
-                continue
-            d = math.sqrt(d2)
-            ell = rsum - abs(r[i] - r[j])
-            sig = (rsum - d) / ell
-            if sig > sig_max:
-                sig_max = sig
-            dmin = rsum - smax * ell
-            if d < dmin:
-                mag = _law_magnitude(law, dmin - d + push * (smax + contact_tolerance) * ell,
-                                     ki, ell)
-                if d > 0.0:
-                    fx += mag * dx / d
-                    fy += mag * dy / d
-                    fz += mag * dz / d
-                else:  # coincident centres: separate along x, by index order
-                    fx += mag if i < j else -mag
-            elif d - rsum - contact_tolerance * ell < best_gap:
-                best_gap = d - rsum - contact_tolerance * ell
-                best_j = j
-        for a in range(3):
-            if periodic[a]:
-                continue
-            ell = 2.0 * r[i]
-            dmin = r[i] - smax * ell
-            for side in range(2):
-                h = x[i, a] if side == 0 else box[a] - x[i, a]
-                sig = (r[i] - h) / ell
+    n_blocks = (n + BLOCK - 1) // BLOCK
+    stride = _block_stride(n_blocks)
+    for b in prange(n_blocks):  # blocks in stride order: grains spread over threads
+        block = (b * stride) % n_blocks
+        for i in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
+            ti = typ[i]
+            smax = sigma_max_t[ti]
+            ki = k_t[ti]
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            sig_max = -np.inf
+            best_gap = attraction_range
+            best_j = -1
+            for m in range(start[i], start[i + 1]):
+                j = nbr[m]
+                dx = _min_image(x[i, 0] - x[j, 0], box[0], periodic[0])
+                dy = _min_image(x[i, 1] - x[j, 1], box[1], periodic[1])
+                dz = _min_image(x[i, 2] - x[j, 2], box[2], periodic[2])
+                rsum = r[i] + r[j]
+                d2 = dx * dx + dy * dy + dz * dz
+                reach = rsum + attraction_range
+                if d2 >= reach * reach:
+                    continue
+                d = math.sqrt(d2)
+                ell = rsum - abs(r[i] - r[j])
+                sig = (rsum - d) / ell
                 if sig > sig_max:
                     sig_max = sig
-                if h < dmin:
-                    mag = _law_magnitude(law, dmin - h + push * (smax + contact_tolerance) * ell,
+                dmin = rsum - smax * ell
+                if d < dmin:
+                    mag = _law_magnitude(law, dmin - d + push * (smax + contact_tolerance) * ell,
                                          ki, ell)
-                    if side == 1:
-                        mag = -mag
-                    if a == 0:
-                        fx += mag
-                    elif a == 1:
-                        fy += mag
-                    else:
-                        fz += mag
-        touching = sig_max > -contact_tolerance
-        if not touching and best_j >= 0:
-            j = best_j
-            dx = _min_image(x[i, 0] - x[j, 0], box[0], periodic[0])
-            dy = _min_image(x[i, 1] - x[j, 1], box[1], periodic[1])
-            dz = _min_image(x[i, 2] - x[j, 2], box[2], periodic[2])
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            ell = r[i] + r[j] - abs(r[i] - r[j])
-            mag = _law_magnitude(law, best_gap + push * (smax + contact_tolerance) * ell,
-                                 ki, ell)
-            fx -= mag * dx / d
-            fy -= mag * dy / d
-            fz -= mag * dz / d
-        f[i, 0] = fx
-        f[i, 1] = fy
-        f[i, 2] = fz
-        max_sigma[i] = sig_max
-        converged[i] = (touching or not require_contact_t[ti]) and sig_max <= smax
-        force_free[i] = fx == 0.0 and fy == 0.0 and fz == 0.0
-        n_converged += 1 if converged[i] else 0
-        max_overlap = max(max_overlap, sig_max)
+                    if d > 0.0:
+                        fx += mag * dx / d
+                        fy += mag * dy / d
+                        fz += mag * dz / d
+                    else:  # coincident centres: separate along x, by index order
+                        fx += mag if i < j else -mag
+                elif d - rsum - contact_tolerance * ell < best_gap:
+                    best_gap = d - rsum - contact_tolerance * ell
+                    best_j = j
+            for a in range(3):
+                if periodic[a]:
+                    continue
+                ell = 2.0 * r[i]
+                dmin = r[i] - smax * ell
+                for side in range(2):
+                    h = x[i, a] if side == 0 else box[a] - x[i, a]
+                    sig = (r[i] - h) / ell
+                    if sig > sig_max:
+                        sig_max = sig
+                    if h < dmin:
+                        mag = _law_magnitude(
+                            law, dmin - h + push * (smax + contact_tolerance) * ell, ki, ell)
+                        if side == 1:
+                            mag = -mag
+                        if a == 0:
+                            fx += mag
+                        elif a == 1:
+                            fy += mag
+                        else:
+                            fz += mag
+            touching = sig_max > -contact_tolerance
+            if not touching and best_j >= 0:
+                j = best_j
+                dx = _min_image(x[i, 0] - x[j, 0], box[0], periodic[0])
+                dy = _min_image(x[i, 1] - x[j, 1], box[1], periodic[1])
+                dz = _min_image(x[i, 2] - x[j, 2], box[2], periodic[2])
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                ell = r[i] + r[j] - abs(r[i] - r[j])
+                mag = _law_magnitude(law, best_gap + push * (smax + contact_tolerance) * ell,
+                                     ki, ell)
+                fx -= mag * dx / d
+                fy -= mag * dy / d
+                fz -= mag * dz / d
+            f[i, 0] = fx
+            f[i, 1] = fy
+            f[i, 2] = fz
+            max_sigma[i] = sig_max
+            converged[i] = (touching or not require_contact_t[ti]) and sig_max <= smax
+            force_free[i] = fx == 0.0 and fy == 0.0 and fz == 0.0
+            n_converged += 1 if converged[i] else 0
+            max_overlap = max(max_overlap, sig_max)
     return n_converged, max_overlap
 
 
