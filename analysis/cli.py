@@ -1,4 +1,9 @@
-"""``python -m analysis IMAGE.h5 [--config STUDY.yaml] -o analysis.h5 [--json analysis.json]``."""
+"""``python -m analysis IMAGE.h5 [--config STUDY.yaml] -o analysis.h5 [--json analysis.json]``.
+
+Each finished measure is kept beside the output until the outputs are written, so a killed
+run, rerun with the same image and config, computes only the measures it had not finished
+(:mod:`analysis.checkpoint`; ``--fresh`` ignores them).
+"""
 from __future__ import annotations
 
 import argparse
@@ -11,8 +16,8 @@ from pipeline_common import (ConfigError, InputFileError, ResourceError, file_sh
                              read_study_section)
 from voxelize.io import read_image
 
+from .checkpoint import analyse_resumable, discard_partial
 from .config import MEASURES, AnalysisConfig
-from .core import analyse
 from .io import write_analysis, write_json
 
 
@@ -26,6 +31,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", help="flat analysis.json to write")
     p.add_argument("--measures", help=f"comma-separated subset of {','.join(MEASURES)}")
     p.add_argument("--connectivity", type=int, choices=(6, 26), help="pore adjacency")
+    p.add_argument("--fresh", action="store_true",
+                   help="recompute every measure (ignore those a killed earlier run finished)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
 
@@ -44,13 +51,15 @@ def main(argv=None) -> int:
         image = read_image(args.image)
         image.attrs["image_sha256"] = file_sha256(args.image)
         image.attrs["image_path"] = str(Path(args.image).resolve())
-        result = analyse(image, config, progress=None if args.quiet else sys.stderr)
+        result = analyse_resumable(image, config, args.output, fresh=args.fresh,
+                                   progress=None if args.quiet else sys.stderr)
     except (ConfigError, InputFileError, ResourceError, ValueError) as exc:
         print(f"analysis: error: {exc}", file=sys.stderr)
         return 2
     write_analysis(args.output, result)
     if args.json:
         write_json(args.json, result)
+    discard_partial(args.output)
     if not args.quiet:
         print(json.dumps({k: v for k, v in result.scalars().items()
                           if k in ("porosity", "mf_specific_surface", "psd_mean_radius",
