@@ -85,6 +85,13 @@ class Partition:
     def n_ranks(self) -> int:
         return self.lo.shape[0]
 
+    def scaled(self, factor) -> "Partition":
+        """The same tree in a box scaled by ``factor`` (3,) per axis (affine compaction):
+        every sphere keeps its owner."""
+        factor = np.asarray(factor, dtype=float)
+        return dataclasses.replace(self, cut=self.cut * factor[self.axis], lo=self.lo * factor,
+                                   hi=self.hi * factor)
+
     def owner(self, x: np.ndarray) -> np.ndarray:
         """The rank owning each centre of ``x`` (N, 3), as int32."""
         rank = np.zeros(x.shape[0], dtype=np.int32)

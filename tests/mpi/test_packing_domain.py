@@ -48,6 +48,13 @@ def test_bisection_owner_is_the_sub_box_holding_the_centre(rng, n_ranks):
     assert counts.max() / counts.mean() < 1.01
 
 
+def test_a_scaled_partition_keeps_every_owner():
+    x, r, typ, box, periodic = naive.polydisperse(3, [True, True, False], n_fines=1000)
+    partition = domain.balance(OneProcessHoldsAll(5), x, np.ones(r.size), box)
+    factor = np.array([0.9, 1.0, 0.8])
+    np.testing.assert_array_equal(partition.scaled(factor).owner(x * factor), partition.owner(x))
+
+
 def test_balance_by_work_shares_the_weight_of_a_sedimented_pile():
     x, r, typ, box, periodic = naive.polydisperse(2, [True, True, False], n_fines=6000,
                                                   box=(36.0, 36.0, 72.0), sediment=True)
