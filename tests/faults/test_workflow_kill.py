@@ -1,10 +1,11 @@
 """SIGKILL of Snakemake (and every job it started) in the middle of the tiny study, then the
-same command again: it finishes, and the results equal those of an uninterrupted run."""
+same command again: it removes the stale lock, resumes the killed job from its checkpoint (LBM,
+packer) or partial results (analysis), and the results equal those of an uninterrupted run."""
 import csv
 import json
 import os
-import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -13,16 +14,48 @@ import h5py
 import hdf5plugin  # noqa: F401  (the images are LZ4-compressed)
 import numpy as np
 import pytest
+import yaml
 
 from .conftest import REPO, env
 
+STUDY_CHANGES = {"lbm": {"checkpoint_every": 100}}  # LBM checkpoints within the tiny study
+
 TINY = REPO / ".test" / "config.yaml"
-COMMAND = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
-           "--cores", "2", "--configfile", "study.yaml"]
+COMMAND = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"), "--cores", "2"]
+STUDY = ["--configfile", "study.yaml"]  # after the targets (--configfile takes several files)
 
 
-def _run(folder, timeout=900):
-    return subprocess.run(COMMAND, cwd=folder, env=env(), capture_output=True, text=True, timeout=timeout)
+def _run(folder, *targets, timeout=900):
+    return subprocess.run([*COMMAND, *targets, *STUDY], cwd=folder, env=env(), capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def _study(folder):
+    """The tiny study in ``folder`` (study.yaml), its LBM checkpointing every 100 steps."""
+    folder.mkdir(exist_ok=True)
+    study = yaml.safe_load(TINY.read_text())
+    for section, values in STUDY_CHANGES.items():
+        study.setdefault(section, {}).update(values)
+    (folder / "study.yaml").write_text(yaml.safe_dump(study, sort_keys=False))
+    return folder
+
+
+def _start(folder, *targets):
+    return subprocess.Popen([*COMMAND, *targets, *STUDY], cwd=folder, env=env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+def _kill_when(proc, marker, delay):
+    """SIGKILL Snakemake and all its jobs ``delay`` s after ``marker`` appeared."""
+    t0 = time.monotonic()
+    while not marker.exists():
+        assert proc.poll() is None, f"snakemake ended before {marker} appeared"
+        assert time.monotonic() - t0 < 900, f"{marker} did not appear"
+        time.sleep(0.05)
+    time.sleep(delay)
+    assert proc.poll() is None, "snakemake ended before the kill"
+    os.killpg(proc.pid, signal.SIGKILL)  # snakemake and every job in its session
+    proc.wait(timeout=30)
 
 
 def _results(folder):
@@ -42,31 +75,14 @@ def _results(folder):
     return out
 
 
-def _kill_mid_study(tmp_path, kill_after):
-    """The uninterrupted reference run, then a run SIGKILLed mid-study; returns both folders."""
-    ref = tmp_path / "ref"
-    ref.mkdir()
-    shutil.copy(TINY, ref / "study.yaml")
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted run of the tiny study."""
+    ref = _study(tmp_path_factory.mktemp("workflow_kill") / "ref")
     straight = _run(ref)
     assert straight.returncode == 0, straight.stderr[-4000:]
-
-    run = tmp_path / "killed"
-    run.mkdir()
-    shutil.copy(TINY, run / "study.yaml")
-    proc = subprocess.Popen(COMMAND, cwd=run, env=env(), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    marker = run / "results" / "tiny" / "base" / kill_after
-    t0 = time.monotonic()
-    while not marker.exists():
-        assert proc.poll() is None, "snakemake ended before the kill"
-        assert time.monotonic() - t0 < 600
-        time.sleep(0.1)
-    time.sleep(np.random.default_rng(len(kill_after)).uniform(0.5, 3.0))
-    assert proc.poll() is None, "snakemake ended before the kill"
-    os.killpg(proc.pid, signal.SIGKILL)  # snakemake and every job in its session
-    proc.wait(timeout=30)
-    assert not (run / "results" / "tiny" / "summary.tsv").exists()
-    return ref, run
+    assert not [p for p in (ref / "checkpoints").rglob("*") if p.is_file()]  # nothing left behind
+    return ref
 
 
 def _assert_equal_results(ref, run):
@@ -77,25 +93,100 @@ def _assert_equal_results(ref, run):
     assert a["k_h2"] == b["k_h2"] and a["k_h1"] == b["k_h1"]
 
 
-@pytest.mark.slow
-def test_snakemake_killed_mid_study_then_unlock_and_rerun_equals_uninterrupted(tmp_path):
-    ref, run = _kill_mid_study(tmp_path, "h2/image.h5")
-    unlock = subprocess.run([*COMMAND, "--unlock"], cwd=run, env=env(), capture_output=True, text=True,
-                            timeout=120)
-    assert unlock.returncode == 0, unlock.stderr[-3000:]
-    again = _run(run)
-    assert again.returncode == 0, again.stderr[-4000:]
-    _assert_equal_results(ref, run)
+def _nothing_left(run):
+    """No lock, checkpoint, partial result or temporary file after the finished rerun."""
+    assert not (run / ".snakemake" / "locks").exists()
+    assert not [p for p in (run / "checkpoints").rglob("*") if p.is_file()]
+    assert not [p for p in (run / "results").rglob("*") if ".partial" in p.name or ".tmp-" in p.name]
+
+
+def test_snakemake_killed_then_a_new_run_removes_its_stale_lock(tmp_path):
+    """Fast: Snakemake killed while the packer runs; a run of another target of the same
+    study (which the stale lock covers) starts, saying it removed the lock."""
+    run = _study(tmp_path / "killed")
+    proc = _start(run, "results/tiny/base/packing.h5")
+    _kill_when(proc, run / "logs" / "tiny" / "base" / "pack.log", np.random.default_rng(1).uniform(0.2, 1.0))
+    locks = sorted(p.name for p in (run / ".snakemake" / "locks").iterdir())
+    assert locks == ["0.input.lock", "0.output.lock", f"owner-{socket.gethostname()}-{proc.pid}.json"]
+    again = _run(run, "results/tiny/config/lbm.yaml", timeout=300)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "LockException" not in again.stderr
+    assert (f"Removed stale Snakemake lock(s) 0.input.lock, 0.output.lock of Snakemake process "
+            f"{proc.pid}") in again.stderr
+    assert not (run / ".snakemake" / "locks").exists()
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "after SIGKILL Snakemake leaves .snakemake/locks behind; rerunning the same command fails "
-    "with LockException 'Directory cannot be locked' until `snakemake --unlock` is run "
-    "(profiles/default does not and should not set nolock; not in this test's ownership)"))
-def test_snakemake_killed_mid_study_then_same_command_finishes(tmp_path):
-    ref, run = _kill_mid_study(tmp_path, "packing.h5")
+def test_snakemake_killed_mid_study_then_same_command_finishes(tmp_path, reference):
+    run = _study(tmp_path / "killed")
+    _kill_when(_start(run), run / "results" / "tiny" / "base" / "packing.h5",
+               np.random.default_rng(2).uniform(0.5, 3.0))
+    assert not (run / "results" / "tiny" / "summary.tsv").exists()
     again = _run(run)
-    assert "LockException" not in again.stderr, again.stderr[-2000:]
     assert again.returncode == 0, again.stderr[-4000:]
-    _assert_equal_results(ref, run)
+    assert "Removed stale Snakemake lock(s)" in again.stderr
+    _assert_equal_results(reference, run)
+    _nothing_left(run)
+
+
+@pytest.mark.slow
+def test_snakemake_killed_during_lbm_resumes_it_from_its_checkpoint(tmp_path, reference):
+    run = _study(tmp_path / "killed")
+    checkpoint = run / "checkpoints" / "tiny" / "base" / "h1" / "permeability_x" / "checkpoint.h5"
+    _kill_when(_start(run, "results/tiny/base/h1/permeability_x.json"), checkpoint,
+               np.random.default_rng(3).uniform(0.0, 1.0))
+    assert checkpoint.exists() and not (run / "results/tiny/base/h1/permeability_x.json").exists()
+    again = _run(run)
+    assert again.returncode == 0, again.stderr[-4000:]
+    log = (run / "logs" / "tiny" / "base" / "h1" / "permeability_x.log").read_text()
+    assert "resumable: resuming from checkpoints/tiny/base/h1/permeability_x/checkpoint.h5" in log
+    _assert_equal_results(reference, run)
+    _nothing_left(run)
+
+
+@pytest.mark.slow
+def test_snakemake_killed_during_analysis_reuses_its_finished_measures(tmp_path, reference):
+    run = _study(tmp_path / "killed")
+    partial = run / "results" / "tiny" / "base" / "h1" / ".analysis.h5.partial"
+    _kill_when(_start(run, "results/tiny/base/h1/analysis.json"), partial / "connectivity.h5",
+               np.random.default_rng(4).uniform(0.0, 1.0))
+    saved = sorted(p.stem for p in partial.glob("*.h5"))
+    assert not (run / "results/tiny/base/h1/analysis.json").exists()
+    again = _run(run)
+    assert again.returncode == 0, again.stderr[-4000:]
+    log = (run / "logs" / "tiny" / "base" / "h1" / "analyse.log").read_text()
+    for measure in saved:
+        assert f"measure={measure}, reused=1" in log
+    _assert_equal_results(reference, run)
+    a, b = (json.loads((f / "results/tiny/base/h1/analysis.json").read_text()) for f in (reference, run))
+    assert {k: v for k, v in a.items() if not k.startswith("seconds_")} == \
+           {k: v for k, v in b.items() if not k.startswith("seconds_")}
+    _nothing_left(run)
+
+
+def _packer_checkpoints():
+    from packing.cli import parser
+
+    return "--checkpoint" in parser().format_help()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _packer_checkpoints(), reason=(
+    "python -m packing has no --checkpoint/--resume yet (issue 3, being built): the pack rule "
+    "then runs without checkpoints and a killed packer restarts from step 0"))
+def test_snakemake_killed_during_packing_resumes_the_packer(tmp_path, reference):
+    run = _study(tmp_path / "killed")
+    checkpoint = run / "checkpoints" / "tiny" / "base" / "pack" / "checkpoint.h5"
+    _kill_when(_start(run, "results/tiny/base/packing.h5"), checkpoint,
+               np.random.default_rng(5).uniform(0.0, 1.0))
+    assert not (run / "results/tiny/base/packing.h5").exists()
+    again = _run(run)
+    assert again.returncode == 0, again.stderr[-4000:]
+    log = (run / "logs" / "tiny" / "base" / "pack.log").read_text()
+    assert "resumable: resuming from checkpoints/tiny/base/pack/checkpoint.h5" in log
+    _assert_equal_results(reference, run)
+    with h5py.File(reference / "results/tiny/base/packing.h5", "r") as a, \
+            h5py.File(run / "results/tiny/base/packing.h5", "r") as b:
+        for name in ("spheres/radius", "spheres/type"):
+            np.testing.assert_array_equal(a[name][()], b[name][()])
+    _nothing_left(run)
