@@ -2,10 +2,11 @@
 
     python benchmarks/packing_mpi.py [--n 100000 1000000] [--repeats 5]
 
-For each N it runs, interleaved ``--repeats`` times, two workers on the same input:
-``mpiexec -n 2 ... --worker`` with NUMBA_NUM_THREADS=1 (2 ranks × 1 thread) and a plain
-process with NUMBA_NUM_THREADS=2 (1 rank × 2 threads), and prints JSON with the medians, their
-ratio and a weak-scaling projection to 64 ranks (model in docs/packing_mpi.md). The input is
+For each N it runs, interleaved ``--repeats`` times, three workers on the same input:
+``mpiexec -n 2 ... --worker`` with NUMBA_NUM_THREADS=1 (2 ranks × 1 thread), a plain
+process with NUMBA_NUM_THREADS=2 (1 rank × 2 threads) and one with 1 thread (the baseline),
+and prints JSON with the medians, their ratios and a weak-scaling projection to 64 ranks
+(model in docs/packing_mpi.md). The input is
 the engine's starting state for the paper's size laws (radii 1-100 µm: 0.2 % grains,
 lognormal median 40 µm in 10-100 µm; fines, power law -3 in 1-10 µm) at the paper's box
 (1150 µm at 10⁶ spheres, scaled as N^(1/3)), uniformly random centres, all axes periodic.
@@ -119,8 +120,8 @@ def worker(n, seed, evaluations):
             "work": table[:, 9].tolist(), "box": float(box[0])}), flush=True)
 
 
-def run_worker(n, seed, evaluations, ranks):
-    env = dict(os.environ, NUMBA_NUM_THREADS=str(2 // ranks))
+def run_worker(n, seed, evaluations, ranks, threads):
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
     cmd = [sys.executable, __file__, "--worker", str(n), "--seed", str(seed),
            "--evaluations", str(evaluations)]
     if ranks > 1:
@@ -137,22 +138,24 @@ def step_time(run):
     return max(run["force_s"]) + max(run["halo_s"]) + max(run["reduce_s"])
 
 
-def projection(run, n):
-    """Weak scaling to 64 ranks at the measured spheres per rank (see docs/packing_mpi.md)."""
-    ranks = run["ranks"]
-    n_rank = n / ranks
+def projection(run, n, n_rank):
+    """Weak scaling to 64 ranks of ``n_rank`` spheres each, from a 2-rank run at ``n``
+    (model in docs/packing_mpi.md): the halo depth per cut face and the force time per owned
+    sphere as measured, 4 × 4 × 4 cubic sub-boxes, 26 neighbour messages per halo update."""
+    measured_rank = n / run["ranks"]
     density = n / run["box"] ** 3
     area = run["box"] ** 2  # the 2-rank cut: slabs across x, two faces per rank
     ghosts = statistics.mean(run["ghosts"])
     depth = ghosts / (2 * area * density)  # effective halo thickness per face
     side = (n_rank / density) ** (1 / 3)  # 64 ranks of n_rank: 4 × 4 × 4 cubes
     ghosts_64 = density * ((side + 2 * depth) ** 3 - side ** 3)
-    compute = statistics.mean(run["force_s"])
+    compute = statistics.mean(run["force_s"]) * n_rank / measured_rank
     bytes_per_ghost = 24.0
     measured_bandwidth = ghosts * bytes_per_ghost / max(statistics.mean(run["halo_s"]), 1e-12)
     measured_latency = statistics.mean(run["reduce_s"]) / 2  # two Allreduce of 2 ranks
-    out = {"ghost_depth_um": depth, "ghosts_per_owned_64": ghosts_64 / n_rank,
-           "ghosts_per_owned_2": ghosts / n_rank,
+    out = {"spheres_per_rank": n_rank, "total_spheres": 64 * n_rank,
+           "ghost_depth_um": depth, "ghosts_per_owned_64": ghosts_64 / n_rank,
+           "ghosts_per_owned_2": ghosts / measured_rank, "force_s_per_rank": compute,
            "measured_halo_bandwidth_Bps": measured_bandwidth,
            "measured_reduce_latency_s": measured_latency}
     for name, latency, bandwidth in (("shared_memory", measured_latency, measured_bandwidth),
@@ -167,27 +170,31 @@ def projection(run, n):
 
 def summarize(n, runs):
     dist = [r for r in runs if r["ranks"] == 2]
-    thread = [r for r in runs if r["ranks"] == 1]
-    t_dist = [step_time(r) for r in dist]
-    t_thread = [step_time(r) for r in thread]
+    thread = [r for r in runs if r["ranks"] == 1 and r["threads"] == 2]
+    single = [r for r in runs if r["ranks"] == 1 and r["threads"] == 1]
+    t_dist, t_thread, t_single = (statistics.median(step_time(r) for r in group)
+                                  for group in (dist, thread, single))
     share = [(max(r["halo_s"]) + max(r["reduce_s"])) / step_time(r) for r in dist]
     last = dist[-1]
     return {
         "n": n, "repeats": len(dist),
-        "force_evaluation_s": {"2x1": statistics.median(t_dist),
-                               "1x2": statistics.median(t_thread)},
-        "speed_2x1_over_1x2": statistics.median(t_thread) / statistics.median(t_dist),
+        "force_evaluation_s": {"2x1": t_dist, "1x2": t_thread, "1x1": t_single},
+        "speed_2x1_over_1x2": t_thread / t_dist,
+        "speed_up_2x1_over_1x1": t_single / t_dist,
+        "speed_up_1x2_over_1x1": t_single / t_thread,
         "communication_share_2x1": statistics.median(share),
         "imbalance_wait_s": statistics.median(max(r["wait_s"]) for r in dist),
         "work_imbalance": max(last["work"]) / statistics.mean(last["work"]),
         "rebuild_s": {"2x1": statistics.median(max(r["rebuild_s"]) for r in dist),
-                      "1x2": statistics.median(r["rebuild_s"][0] for r in thread)},
+                      "1x2": statistics.median(r["rebuild_s"][0] for r in thread),
+                      "1x1": statistics.median(r["rebuild_s"][0] for r in single)},
         "ghost_selection_s_2x1": statistics.median(max(r["ghost_selection_s"]) for r in dist),
         "ghosts_per_owned": sum(last["ghosts"]) / sum(last["owned"]),
         "ghosts_per_owned_largest_sphere_halo":
             sum(last["ghosts_largest_sphere_halo"]) / sum(last["owned"]),
         "halo_thinning": sum(last["ghosts"]) / sum(last["ghosts_largest_sphere_halo"]),
-        "projection": projection(last, n), "runs": runs}
+        "projection_64_ranks": projection(last, n, n / 2),
+        "projection_1e7_on_64_ranks": projection(last, n, 1e7 / 64), "runs": runs}
 
 
 def main():
@@ -203,15 +210,15 @@ def main():
         worker(int(args.worker), args.seed, args.evaluations)
         return
     # warm numba's cache in one process, so that the ranks never compile concurrently
-    run_worker(2000, args.seed, 1, 1)
+    run_worker(2000, args.seed, 1, 1, 1)
     load = os.getloadavg()[0]
     result = {"machine": "shared 2-core machine (other engineers' jobs running)",
               "load_average_at_start": load, "sizes": []}
     for n in map(int, args.n):
         runs = []
         for _ in range(args.repeats):
-            runs += [run_worker(n, args.seed, args.evaluations, 2),
-                     run_worker(n, args.seed, args.evaluations, 1)]
+            runs += [run_worker(n, args.seed, args.evaluations, ranks, threads)
+                     for ranks, threads in ((2, 1), (1, 2), (1, 1))]
         result["sizes"].append(summarize(n, runs))
     result["load_average_at_end"] = os.getloadavg()[0]
     out = REPO / "benchmarks" / "out"
