@@ -4,7 +4,8 @@ Radii follow a power law r^-3 on [1, ratio] µm (many fines, few large grains), 
 random at solid fraction 0.3 in a periodic box. For each ratio it times a fixed number of integration
 steps with the hierarchical grid (``until: max_steps``, rebuilds included) and, on the final
 state, one Verlet-list build and one force evaluation with each grid (hierarchical, and a
-single-level linked-cell list sized by the largest sphere, for contrast). Medians of ``--repeats`` runs (seeds). Prints JSON. Usage::
+single-level linked-cell list sized by the largest sphere, for contrast). Medians of
+``--repeats`` runs (seeds), the ratios interleaved. Prints JSON. Usage::
 
     NUMBA_NUM_THREADS=1 python benchmarks/packing_scaling.py [--n 30000] [--steps 150]
 """
@@ -76,11 +77,12 @@ def main():
     ap.add_argument("--grids", nargs="+", default=["hierarchical", "single"])
     args = ap.parse_args()
     packing.run(config(500, 10, 0, 5, "hierarchical"))  # compile outside the timing
-    results = {}
-    for ratio in args.ratios:
-        runs = [measure(args.n, ratio, seed, args.steps, args.grids)
-                for seed in range(1, args.repeats + 1)]
-        results[f"{ratio:g}"] = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
+    runs = {ratio: [] for ratio in args.ratios}
+    for seed in range(1, args.repeats + 1):  # ratios interleaved: load changes hit all alike
+        for ratio in args.ratios:
+            runs[ratio].append(measure(args.n, ratio, seed, args.steps, args.grids))
+    results = {f"{ratio:g}": {k: float(np.median([r[k] for r in rs])) for k in rs[0]}
+               for ratio, rs in runs.items()}
     def spread(key):
         values = [results[f"{r:g}"][key] for r in args.ratios]
         return max(values) / min(values)
