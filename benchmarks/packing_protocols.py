@@ -159,7 +159,11 @@ def run_example(example, args) -> dict:
     start = time.perf_counter()
     p = packing.run(section)
     pack_seconds = time.perf_counter() - start
-    packing.write(p, args.out / f"{example}.h5")
+    try:
+        packing.write(p, args.out / f"{example}.h5")
+        packing_file = str(args.out / f"{example}.h5")
+    except TypeError as exc:  # a run record the packer could not serialise: say so, go on
+        packing_file = f"not written: {exc}"
     # sedimentation and compaction: the baseline is every sphere placed uniformly;
     # clogging and multiscale: the fines uniformly in the pore space of the same grains
     baseline_types = (list(p.type_names) if example in ("sedimentation", "compaction")
@@ -172,7 +176,7 @@ def run_example(example, args) -> dict:
     run = p.config.get("run", {})
     return {"example": example, "config": str(config_path),
             "scale": args.scale, "n": p.n, "box": [float(b) for b in p.box],
-            "steps": p.steps, "converged": p.converged,
+            "steps": p.steps, "converged": p.converged, "packing_file": packing_file,
             "stages": [{k: s.get(k) for k in ("name", "steps", "termination")}
                        for s in run.get("stages", [])],
             "pack_seconds": round(pack_seconds, 2), "metric_seconds": round(metric_seconds, 2),
