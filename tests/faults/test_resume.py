@@ -61,7 +61,7 @@ def test_killed_job_resumes_from_its_checkpoint_and_leaves_nothing(tmp_path, inp
     assert list((tmp_path / "checkpoints").iterdir()) == []  # the job folders are gone too
 
 
-@pytest.mark.parametrize("spoil", ["other settings", "truncated"])
+@pytest.mark.parametrize("spoil", ["other settings", pytest.param("truncated", marks=pytest.mark.slow)])
 def test_refused_checkpoint_is_removed_and_the_job_starts_afresh(tmp_path, inputs, checkpoint, spoil):
     if spoil == "other settings":  # a checkpoint of a run with another collision operator
         (tmp_path / "other.yaml").write_text(LBM_STUDY.replace("}", ", collision: bgk}") % 200)
@@ -93,3 +93,40 @@ def test_other_failures_keep_the_checkpoint_for_the_next_attempt(tmp_path, input
     assert "missing.h5: cannot be opened as HDF5" in failed.stderr
     assert "refused" not in failed.stderr and f"{checkpoint} kept" in failed.stderr
     assert checkpoint.read_bytes() == b"kept"
+
+
+PACKING = """packing:
+  box: [16, 16, 16]
+  seed: %d
+  types:
+    grains: {count: 30, radius: {law: uniform, min: 1.5, max: 2.5}, sigma_max: 0.05}
+  engine: {max_steps: 400}
+  checkpoint_every: 100
+"""
+
+
+@pytest.mark.slow
+def test_packer_checkpoint_of_another_config_is_refused_and_the_run_starts_afresh(tmp_path):
+    """The pack rule's command: a checkpoint left by a run of another seed is refused."""
+    from packing.io import read
+
+    for seed in (1, 2):
+        (tmp_path / f"seed{seed}.yaml").write_text(PACKING % seed)
+    straight = run_cli("-m", "packing", tmp_path / "seed1.yaml", "-o", tmp_path / "ref.h5", timeout=300)
+    assert straight.returncode == 0, straight.stderr
+    checkpoint = tmp_path / "checkpoints" / "tiny" / "pack" / "checkpoint.h5"
+    checkpoint.parent.mkdir(parents=True)
+    other = run_cli("-m", "packing", tmp_path / "seed2.yaml", "-o", tmp_path / "other.h5",
+                    "--checkpoint", checkpoint)
+    assert other.returncode == 0 and checkpoint.exists(), other.stderr
+
+    job = [RESUMABLE, checkpoint, "--keep-root", tmp_path / "checkpoints", "--",
+           "python", "-m", "packing", tmp_path / "seed1.yaml", "-o", tmp_path / "packing.h5"]
+    again = run_cli(*job)
+    assert again.returncode == 0, again.stderr
+    assert "resumable: the checkpoint was refused" in again.stderr
+    assert "checkpoint of a different config" in again.stderr
+    a, b = read(tmp_path / "ref.h5"), read(tmp_path / "packing.h5")
+    np.testing.assert_array_equal(a.center, b.center)
+    np.testing.assert_array_equal(a.radius, b.radius)
+    assert list((tmp_path / "checkpoints").iterdir()) == []

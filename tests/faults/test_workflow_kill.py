@@ -18,7 +18,8 @@ import yaml
 
 from .conftest import REPO, env
 
-STUDY_CHANGES = {"lbm": {"checkpoint_every": 100}}  # LBM checkpoints within the tiny study
+# checkpoints within the tiny study's runs (packer: ~2000 steps, LBM at h = 1: ~500 steps)
+STUDY_CHANGES = {"packing": {"checkpoint_every": 500}, "lbm": {"checkpoint_every": 100}}
 
 TINY = REPO / ".test" / "config.yaml"
 COMMAND = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"), "--cores", "2"]
@@ -31,7 +32,7 @@ def _run(folder, *targets, timeout=900):
 
 
 def _study(folder):
-    """The tiny study in ``folder`` (study.yaml), its LBM checkpointing every 100 steps."""
+    """The tiny study in ``folder`` (study.yaml), with :data:`STUDY_CHANGES`."""
     folder.mkdir(exist_ok=True)
     study = yaml.safe_load(TINY.read_text())
     for section, values in STUDY_CHANGES.items():
@@ -164,16 +165,7 @@ def test_snakemake_killed_during_analysis_reuses_its_finished_measures(tmp_path,
     _nothing_left(run)
 
 
-def _packer_checkpoints():
-    from packing.cli import parser
-
-    return "--checkpoint" in parser().format_help()
-
-
 @pytest.mark.slow
-@pytest.mark.skipif(not _packer_checkpoints(), reason=(
-    "python -m packing has no --checkpoint/--resume yet (issue 3, being built): the pack rule "
-    "then runs without checkpoints and a killed packer restarts from step 0"))
 def test_snakemake_killed_during_packing_resumes_the_packer(tmp_path, reference):
     run = _study(tmp_path / "killed")
     checkpoint = run / "checkpoints" / "tiny" / "base" / "pack" / "checkpoint.h5"

@@ -19,7 +19,8 @@ rule packing_config:
 
 rule pack:
     """Pack the spheres: `tasks` MPI ranks (python -m mpi4py: one failing rank aborts all),
-    each with threads_per_task numba threads, so ranks x threads = the cores booked."""
+    each with threads_per_task numba threads, so ranks x threads = the cores booked.
+    Checkpoints (packing.checkpoint_every) and resumes a killed run, like the LBM."""
     input:
         config="results/{study}/{variant}/config/packing.yaml",
     output:
@@ -38,7 +39,8 @@ rule pack:
     params:
         numba_threads=lambda wildcards, threads, resources: numba_threads_per_rank(
             "pack", threads, resources.tasks),
+        ckpt=checkpoint_file("{study}/{variant}/pack"),
     shell:
-        "NUMBA_NUM_THREADS={params.numba_threads} "
+        "NUMBA_NUM_THREADS={params.numba_threads} " + resumable() + " "
         "{resources.mpi} -n {resources.tasks} python -m mpi4py -m packing {input.config} "
         "-o {output} > {log} 2>&1"
