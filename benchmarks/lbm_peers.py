@@ -3,7 +3,11 @@
 lbmpy stores every cell (solid ones too) in two dense lattices and updates all of
 them; NoSlip is its halfway bounce-back. It runs D3Q19 TRT with the second rate from
 the same magic number Λ = 3/16 and Guo forcing, so both codes solve the same discrete
-problem. The flux is computed here from lbmpy's populations: in its default
+problem. With ``wall_distance`` (a callable as for ``lbm.permeability``) the walls are
+lbmpy's ``NoSlipLinearBouzidi`` instead, fed with the same wall distances (lbmpy's only
+interpolated no-slip wall for this setting; it falls back to NoSlip where the distance
+is unknown and, unlike ours, reads the population behind the link even if that cell is
+solid). The flux is computed here from lbmpy's populations: in its default
 stream-collide order the stored populations are post-collision, so ρu = Σ c f − F/2
 (lbmpy's own velocity getter assumes pre-collision populations and is off by F).
 """
@@ -15,7 +19,24 @@ import warnings
 import numpy as np
 
 
-def _lbmpy_step(solid, tau, force, double, threads):
+def _bouzidi(wall_distance):
+    """lbmpy's linear Bouzidi wall with q from ``wall_distance`` (−1: NoSlip fallback)."""
+    from lbmpy.boundaries import NoSlipLinearBouzidi
+
+    def init(boundary_data, **_):
+        # The index array counts cells from the ghost layer. pystencils'
+        # non_boundary_cell_positions also adds the block offset, which is −1 here (the
+        # fluid centres of a slit came out one voxel low), so the centres are taken
+        # from the indices.
+        points = np.stack([boundary_data.index_array[c] - boundary_data.ghost_layers + 0.5
+                           for c in "xyz"], axis=1)
+        q = wall_distance(points, boundary_data.link_offsets().astype(float))
+        boundary_data["q"] = np.where(np.isfinite(q), q, -1.0)
+
+    return NoSlipLinearBouzidi(init_wall_distance=init)
+
+
+def _lbmpy_step(solid, tau, force, double, threads, wall_distance=None):
     import pystencils as ps
     from lbmpy import ForceModel, LBMConfig, LBStencil, Method, Stencil
     from lbmpy.boundaries import NoSlip
@@ -38,7 +59,8 @@ def _lbmpy_step(solid, tau, force, double, threads):
         return solid[tuple(index)]
 
     # flag the ghost layers too (periodic images of the cells), or solid across a periodic face leaks
-    step.boundary_handling.set_boundary(NoSlip(), mask_callback=mask, ghost_layers=True)
+    wall = NoSlip() if wall_distance is None else _bouzidi(wall_distance)
+    step.boundary_handling.set_boundary(wall, mask_callback=mask, ghost_layers=True)
     return step
 
 
@@ -55,10 +77,10 @@ def _flux(step, solid, force):
 
 
 def lbmpy_permeability(solid, tau=1.0, force=1e-6, tolerance=1e-6, window=100, max_steps=100_000,
-                       double=True, threads=2):
+                       double=True, threads=2, wall_distance=None):
     """Run lbmpy to the same convergence criterion as ours; k along x (lattice units)."""
     start = time.perf_counter()
-    step = _lbmpy_step(solid, tau, force, double, threads)
+    step = _lbmpy_step(solid, tau, force, double, threads, wall_distance)
     setup = time.perf_counter() - start
     previous, steps, converged = None, 0, False
     loop = time.perf_counter()
