@@ -196,6 +196,9 @@ def test_tiny_study_end_to_end(tmp_path):
                    "packing.png", "summary.html", "provenance.html"):
         assert figure in html, figure
     assert "wrote" in (tmp_path / "logs" / name / "base" / "pack.log").read_text()
+    # nothing of the fault tolerance is left after success: checkpoints, partial results, temporaries
+    assert not [p for p in (tmp_path / "checkpoints").rglob("*") if p.is_file()]
+    assert not [p for p in tmp_path.rglob(".*") if ".partial" in p.name or ".tmp-" in p.name]
 
 
 def test_sweeps_make_one_variant_per_combination_with_the_values_applied(tmp_path):
@@ -250,3 +253,27 @@ def test_a_study_file_replaces_the_default_study_and_an_overlay_extends_it(tmp_p
     assert overlaid.returncode == 0, overlaid.stderr[-3000:]
     counts = job_counts(overlaid.stdout)
     assert counts["voxelize"] == 1 and "results/tiny/base/h2/image.h5" in overlaid.stdout
+
+
+@pytest.mark.parametrize("bounce_back", [pytest.param("halfway", marks=pytest.mark.slow), "bouzidi"])
+def test_long_jobs_run_resumable_and_interpolated_bounce_back_gets_the_packing(tmp_path, bounce_back):
+    """pack and permeability run through scripts/resumable.py with a checkpoint folder of
+    their own; the LBM gets --packing (and the packing as input) for interpolated bounce-back."""
+    study = _tiny_study(**{"lbm.bounce_back": bounce_back})
+    (tmp_path / "study.yaml").write_text(yaml.safe_dump(study, sort_keys=False))
+    result = snakemake("--dry-run", "--printshellcmds", "--configfile", "study.yaml", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr + result.stdout
+    commands = [line for line in result.stdout.splitlines() if "resumable.py" in line]
+    pack = [c for c in commands if "-m packing" in c]
+    lbm = [c for c in commands if "-m lbm" in c]
+    assert len(pack) == 1 and "resumable.py checkpoints/tiny/base/pack/checkpoint.h5 --keep-root checkpoints --" in pack[0]
+    assert len(lbm) == 2
+    for h, command in zip(("2", "1"), sorted(lbm, reverse=True)):
+        assert f"checkpoints/tiny/base/h{h}/permeability_x/checkpoint.h5" in command
+        assert ("--packing results/tiny/base/packing.h5" in command) == (bounce_back != "halfway")
+    written = snakemake("--cores", "1", "results/tiny/config/lbm.yaml", "--configfile", "study.yaml",
+                        cwd=tmp_path)
+    assert written.returncode == 0, written.stderr[-3000:]
+    lbm_config = yaml.safe_load((tmp_path / "results/tiny/config/lbm.yaml").read_text())["lbm"]
+    assert lbm_config["checkpoint_every"] == 1000  # the workflow's default (the CLI's is 0)
+    assert lbm_config["bounce_back"] == bounce_back

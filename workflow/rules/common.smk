@@ -235,6 +235,7 @@ def _resolution_name(voxel_size):
     return f"{float(voxel_size):g}"
 
 
+LBM_NEEDS_PACKING = STAGE_SECTIONS["lbm"]["bounce_back"] != "halfway"  # exact wall positions
 RESOLUTIONS = [_resolution_name(h) for h in _as_list(STAGE_SECTIONS["voxelize"]["voxel_size"])]
 FLOW_AXES = [str(a).lower() for a in _as_list(STAGE_SECTIONS["lbm"]["axis"])]
 RESOURCES = config["resources"]

@@ -9,6 +9,8 @@ rule permeability:
     input:
         image=flow_image,
         config="results/{study}/config/lbm.yaml",
+        # interpolated bounce-back (lbm.bounce_back cli / bouzidi) needs the exact spheres
+        **({"packing": "results/{study}/{variant}/packing.h5"} if LBM_NEEDS_PACKING else {}),
     output:
         "results/{study}/{variant}/h{resolution}/permeability_{axis}.json",
     conda:
@@ -26,7 +28,8 @@ rule permeability:
         numba_threads=lambda wildcards, threads, resources: numba_threads_per_rank(
             "lbm", threads, resources.tasks),
         ckpt=checkpoint_file("{study}/{variant}/h{resolution}/permeability_{axis}"),
+        packing=lambda wildcards, input: f"--packing {input.packing}" if LBM_NEEDS_PACKING else "",
     shell:
         "NUMBA_NUM_THREADS={params.numba_threads} " + resumable() + " "
         "{resources.mpi} -n {resources.tasks} python -m mpi4py -m lbm {input.image} "
-        "--axis {wildcards.axis} --config {input.config} -o {output} > {log} 2>&1"
+        "--axis {wildcards.axis} --config {input.config} {params.packing} -o {output} > {log} 2>&1"
