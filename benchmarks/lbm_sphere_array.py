@@ -8,7 +8,7 @@ least --diameter voxels; every run uses TRT (Λ = 3/16), Guo forcing and the sam
   linear interpolation (wall distances from the exact sphere, ``lbm.walls``);
 * lbmpy with NoSlip (halfway) and with NoSlipLinearBouzidi fed the same distances.
 
-    python benchmarks/lbm_sphere_array.py --diameters 16 24 32 > benchmarks/out/lbm_sphere_array.json
+    python benchmarks/lbm_sphere_array.py --diameters 24 > benchmarks/out/lbm_sphere_array.json
 """
 import argparse
 import json
@@ -40,7 +40,8 @@ def main():
     p.add_argument("--tau", type=float, default=1.0)
     p.add_argument("--tolerance", type=float, default=1e-6)
     p.add_argument("--ours", nargs="+", default=list(OURS), choices=OURS)
-    p.add_argument("--no-lbmpy", action="store_true")
+    p.add_argument("--lbmpy", nargs="*", default=["noslip", "bouzidi"], choices=["noslip", "bouzidi"],
+                   help="lbmpy walls to run beside ours (none: no lbmpy)")
     args = p.parse_args()
     out = dict(reference="Zick & Homsy 1982, J. Fluid Mech. 115, 13-26, Table 2 (simple cubic)",
                tau=args.tau, magic=3 / 16, tolerance=args.tolerance,
@@ -62,11 +63,12 @@ def main():
                 run.update({f"k_{scheme}": r.k_lattice, f"error_{scheme}": r.k_lattice / published - 1,
                             f"steps_{scheme}": r.steps, f"seconds_{scheme}": r.seconds,
                             f"converged_{scheme}": r.converged})
-            if not args.no_lbmpy:
+            if args.lbmpy:
                 from lbm_peers import lbmpy_permeability
 
-                walls = SphereWalls(*spheres, solid.shape)
-                for name, distance in (("lbmpy_noslip", None), ("lbmpy_bouzidi", walls)):
+                walls = {"noslip": None, "bouzidi": SphereWalls(*spheres, solid.shape)}
+                for wall in args.lbmpy:
+                    name, distance = f"lbmpy_{wall}", walls[wall]
                     peer = lbmpy_permeability(solid, tau=args.tau, force=force, tolerance=args.tolerance,
                                               wall_distance=distance)
                     run.update({f"k_{name}": peer["k_lattice"], f"error_{name}": peer["k_lattice"] / published - 1,

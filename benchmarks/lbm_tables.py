@@ -16,13 +16,16 @@ def _load(name):
 
 
 def sphere_array(d):
-    print("| Φ | cell | D (voxels) | Φ voxels | k Zick&Homsy | k ours | error | k lbmpy | error | ours/lbmpy − 1 | steps |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    schemes = [("halfway", "ours halfway"), ("cli", "ours CLI"), ("bouzidi", "ours Bouzidi"),
+               ("lbmpy_noslip", "lbmpy NoSlip"), ("lbmpy_bouzidi", "lbmpy Bouzidi")]
+    present = [(key, name) for key, name in schemes if any(f"k_{key}" in r for r in d["runs"])]
+    print("| Φ | D (voxels) | cell | k Zick–Homsy | " + " | ".join(name for _, name in present) + " | steps CLI |")
+    print("|---|---|---|---|" + "---|" * len(present) + "---|")
     for r in d["runs"]:
-        print(f"| {r['solid_fraction']} | {r['cell']}³ | {r['diameter']:.1f} | {r['voxel_solid_fraction']:.4f} "
-              f"| {r['k_published']:.4g} | {r['k_ours']:.4g} | {100 * r['error_ours']:+.1f}% "
-              f"| {r.get('k_lbmpy', float('nan')):.4g} | {100 * r.get('error_lbmpy', float('nan')):+.1f}% "
-              f"| {r.get('ours_minus_lbmpy', float('nan')):.1e} | {r['steps_ours']} |")
+        errors = " | ".join(f"{100 * r[f'error_{key}']:+.2f}%" if f"error_{key}" in r else "–"
+                            for key, _ in present)
+        print(f"| {r['solid_fraction']} | {r['diameter']:.1f} | {r['cell']}³ | {r['k_published']:.4g} "
+              f"| {errors} | {r.get('steps_cli', '–')} |")
 
 
 def throughput(d):
@@ -66,8 +69,22 @@ def precision(d):
         print(f"| {r['case']} | {r['k_float64']:.10g} | {r['k_float32']:.10g} | {r['relative_difference']:.1e} |")
 
 
+def walls_convergence(d):
+    print("| walls δ beyond the nodes | scheme | " + " | ".join(f"N = {n}" for n in d["runs"][0]["nodes"])
+          + " | observed order |")
+    print("|---|---|" + "---|" * len(d["runs"][0]["nodes"]) + "---|")
+    for r in d["runs"]:
+        print(f"| {r['wall_distance']} | {r['scheme']} | " + " | ".join(f"{e:.2e}" for e in r["errors"])
+              + f" | {r['observed_order']:.2f} |")
+
+
 def main():
-    for name, table in (("lbm_sphere_array", sphere_array), ("lbm_throughput", throughput),
+    for path in sorted(OUT.glob("lbm_sphere_array*.json")):
+        data = _load(path.stem)
+        if data is not None:
+            print(f"\n### {path.stem}\n")
+            sphere_array(data)
+    for name, table in (("lbm_walls_convergence", walls_convergence), ("lbm_throughput", throughput),
                         ("lbm_porosity", porosity), ("lbm_berea", berea), ("lbm_precision", precision)):
         data = _load(name)
         print(f"\n### {name}\n")

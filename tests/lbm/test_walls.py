@@ -248,6 +248,18 @@ def test_two_lattice_and_aa_agree_with_interpolated_bounce_back():
     assert runs[0].k_lattice == pytest.approx(runs[1].k_lattice, rel=1e-12)
 
 
+def test_links_of_rotated_and_mirrored_grids_map_back_to_the_image():
+    """A mirror-symmetric cell: the mirror mode and every axis give the periodic x k."""
+    solid, spheres, _ = _sphere_case(10, 0.216)
+    kwargs = dict(bounce_back="cli", spheres=spheres, tolerance=1e-9, progress=False, side_walls=False)
+    reference = permeability(solid, **kwargs)
+    for variant in (dict(boundary="mirror"), dict(axis="y"), dict(axis="z", boundary="mirror")):
+        r = permeability(solid, **kwargs, **variant)
+        assert r.k_lattice == pytest.approx(reference.k_lattice, rel=1e-9), variant
+    assert reference.k_lattice != pytest.approx(permeability(solid, tolerance=1e-9, progress=False).k_lattice,
+                                                rel=1e-3)
+
+
 def test_checkpoint_resume_keeps_the_wall_links(tmp_path):
     solid, spheres, _ = _sphere_case(10, 0.216)
     kwargs = dict(tolerance=1e-12, window=20, progress=False, bounce_back="cli", spheres=spheres)
