@@ -170,8 +170,6 @@ def balance(comm, x: np.ndarray, weight: np.ndarray, box) -> Partition:
     rank_lo = np.zeros((comm.Get_size(), 3))
     rank_hi = np.tile(box, (comm.Get_size(), 1))
     sphere_node = np.zeros(x.shape[0], dtype=np.int64)  # −1 once in a leaf
-    if n_nodes == 0:
-        sphere_node[:] = -1
     for level in range(int(depth.max(initial=-1)) + 1):
         nodes = np.flatnonzero(depth == level)
         axis[nodes] = np.argmax(node_hi[nodes] - node_lo[nodes], axis=1)
@@ -185,13 +183,10 @@ def balance(comm, x: np.ndarray, weight: np.ndarray, box) -> Partition:
         cut[nodes] = _weighted_cuts(comm, coord, weight[mine], slot, node_lo[nodes, axis[nodes]],
                                     node_hi[nodes, axis[nodes]], fraction)
         for k in nodes:
-            a = axis[k]
-            for child, side in ((left[k], "left"), (right[k], "right")):
-                lo, hi = node_lo[k].copy(), node_hi[k].copy()
-                if side == "left":
-                    hi[a] = cut[k]
-                else:
-                    lo[a] = cut[k]
+            left_hi, right_lo = node_hi[k].copy(), node_lo[k].copy()
+            left_hi[axis[k]] = right_lo[axis[k]] = cut[k]
+            for child, lo, hi in ((left[k], node_lo[k], left_hi),
+                                  (right[k], right_lo, node_hi[k])):
                 if child >= 0:
                     node_lo[child], node_hi[child] = lo, hi
                 else:
@@ -222,9 +217,7 @@ def _weighted_cuts(comm, coord, weight, slot, window_lo, window_hi, fraction):
         if target is None:
             target = fraction * hist.sum(axis=1)
         below = np.cumsum(hist, axis=1)[:, :bins + 1]  # weight below each bin edge
-        edge = np.array([np.searchsorted(below[s], target[s], side="right") - 1
-                         for s in range(n_slots)])
-        edge = np.clip(edge, 0, bins - 1)
+        edge = np.clip(np.count_nonzero(below <= target[:, None], axis=1) - 1, 0, bins - 1)
         if round_index == HISTOGRAM_ROUNDS - 1:
             closer_right = below[rows, edge + 1] - target < target - below[rows, edge]
             cut = window_lo + (edge + closer_right) * width
@@ -242,12 +235,11 @@ def work(nlist: neighbours.NeighbourList, n_owned: int | None = None) -> np.ndar
 
 def imbalance(comm, local_work: float) -> float:
     """max / mean of the ranks' total work (1 is perfect balance)."""
-    total = np.array([local_work, local_work], dtype=float)
-    out = np.empty(2)
-    comm.Allreduce(total[:1], out[:1], op=MPI.MAX)
-    comm.Allreduce(total[1:], out[1:], op=MPI.SUM)
-    mean = out[1] / comm.Get_size()
-    return float(out[0] / mean) if mean > 0 else 1.0
+    largest, total = np.array([local_work], dtype=float), np.array([local_work], dtype=float)
+    comm.Allreduce(MPI.IN_PLACE, largest, op=MPI.MAX)
+    comm.Allreduce(MPI.IN_PLACE, total, op=MPI.SUM)
+    mean = total[0] / comm.Get_size()
+    return float(largest[0] / mean) if mean > 0 else 1.0
 
 
 # --------------------------------------------------------------------------- communication
