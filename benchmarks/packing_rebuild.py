@@ -5,18 +5,25 @@ integration steps from the random start, it times (medians of ``--repeats``, sph
 spatial order as the engine keeps them): one list build by phase (levels, cell keys,
 counting sort, search, list assembly with the cross-level mirror), with the cost-based scan
 plan and with the classic plan (fine spheres scan every coarser level), one force
-evaluation and one kick-drift step; a rebuild is reported in force evaluations. With
+evaluation and one kick-drift step; a rebuild is reported in force evaluations; with
+``--baseline COMMIT`` also the build of that commit's ``packing/neighbours.py``. With
 ``--skins`` it also runs ``--steps`` steps from the same start with each skin at the same
 displacement cap (0.1 µm) and attraction range (1 µm), so the dynamics are the same and
-only the list changes: time per step, rebuilds, pairs per sphere (runs interleaved).
+only the list changes: wall and CPU time per step (CPU time, summed over threads, is the
+steadier figure on a shared machine), rebuilds, pairs per sphere (runs interleaved).
 Prints JSON. Usage::
 
     NUMBA_NUM_THREADS=2 python benchmarks/packing_rebuild.py [--n 100000 1000000]
-        [--skins 0.5 1 2 3] [--steps 300]
+        [--skins 0.5 1 2 3] [--steps 300] [--baseline a7e1794]
 """
 import argparse
+import importlib
 import json
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -39,13 +46,27 @@ def median_time(fn, repeats):
     return float(np.median(times)), out
 
 
+def load_baseline(commit):
+    """``packing/neighbours.py`` and ``_kernels.py`` of an earlier commit, importable side by
+    side with the current ones (as the package ``packing_baseline``)."""
+    folder = Path(tempfile.mkdtemp()) / "packing_baseline"
+    folder.mkdir()
+    (folder / "__init__.py").write_text("")
+    for name in ("neighbours.py", "_kernels.py"):
+        (folder / name).write_text(subprocess.run(
+            ["git", "show", f"{commit}:packing/{name}"], capture_output=True, text=True,
+            check=True).stdout)
+    sys.path.insert(0, str(folder.parent))
+    return importlib.import_module("packing_baseline.neighbours")
+
+
 def finer_side_plan(radius, level_of, width, ncell, level_rmax, skin):
     """The classic hierarchical-grid plan: each level scans itself and every coarser one."""
     occupied = np.bincount(level_of, minlength=len(level_rmax)) > 0
     return np.triu(occupied[:, None] & occupied[None, :])
 
 
-def phases(n, warm, repeats):
+def phases(n, warm, repeats, baseline=None):
     p = packing.run(config(n, 0.55, warm))
     box, periodic = p.box, np.asarray(p.periodic)
     order = neighbours.spatial_order(p.center, p.radius, box, periodic, SKIN)
@@ -67,6 +88,12 @@ def phases(n, warm, repeats):
         out[name] = {k: float(np.median([t[k] for t in runs])) for k in runs[0]}
         out[name]["total"] = float(np.median([sum(v for k, v in t.items()
                                                    if k != "search_passes") for t in runs]))
+    if baseline is not None:
+        old = baseline.build(x, r, box, periodic, SKIN)
+        baseline.build(x, r, box, periodic, SKIN, capacity_hint=old.own_counts)  # compiles
+        out["baseline_total"], _ = median_time(lambda: baseline.build(
+            x, r, box, periodic, SKIN, capacity_hint=old.own_counts), repeats)
+        assert old.nbr.size == nl.nbr.size  # the same pairs, in another order
     out["pairs_per_sphere"] = nl.nbr.size / n
     out["levels"] = nl.n_levels
     typ = np.zeros(n, np.int32)
@@ -81,6 +108,8 @@ def phases(n, warm, repeats):
         repeats)
     for name in ("cost_plan", "finer_side_plan"):
         out[name]["in_force_evaluations"] = out[name]["total"] / out["forces"]
+    if baseline is not None:
+        out["baseline_in_force_evaluations"] = out["baseline_total"] / out["forces"]
     return out
 
 
@@ -91,13 +120,14 @@ def skin_sweep(n, skins, steps, repeats):
         for skin in skins:  # interleaved, so that machine load hits every skin alike
             cfg = config(n, 0.55, steps, skin=skin, until="max_steps",
                          max_displacement=CAP / skin, attraction_range=ATTRACTION)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             p = packing.run(cfg)
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             stage = p.config["run"]["stages"][0]
             nl = neighbours.build(p.center, p.radius, p.box, p.periodic, skin)
             results[f"{skin:g}"].append({
-                "s_per_sphere_step": wall / (n * steps), "rebuilds": stage["rebuilds"],
+                "s_per_sphere_step": wall / (n * steps),
+                "cpu_s_per_sphere_step": cpu / (n * steps), "rebuilds": stage["rebuilds"],
                 "steps_per_rebuild": steps / stage["rebuilds"],
                 "pairs_per_sphere": nl.nbr.size / n,
                 "converged_fraction": stage["converged_fraction"]})
@@ -113,10 +143,12 @@ def main():
     ap.add_argument("--skins", type=float, nargs="*", default=[])
     ap.add_argument("--steps", type=int, default=300, help="steps per skin-sweep run")
     ap.add_argument("--sweep-repeats", type=int, default=3)
+    ap.add_argument("--baseline", help="also time the list build of this git commit")
     args = ap.parse_args()
     packing.run(config(12000, 0.55, 2))  # compile outside the timing
-    out = {"benchmark": "packing_rebuild", "phases": [phases(n, args.warm, args.repeats)
-                                                      for n in args.n]}
+    baseline = load_baseline(args.baseline) if args.baseline else None
+    out = {"benchmark": "packing_rebuild", "baseline": args.baseline,
+           "phases": [phases(n, args.warm, args.repeats, baseline) for n in args.n]}
     if args.skins:
         out["skin_sweep"] = {"n": args.n[0], "steps": args.steps, "cap_um": CAP,
                              "results": skin_sweep(args.n[0], args.skins, args.steps,
