@@ -266,7 +266,7 @@ def test_long_jobs_run_resumable_and_interpolated_bounce_back_gets_the_packing(t
     commands = [line for line in result.stdout.splitlines() if "resumable.py" in line]
     pack = [c for c in commands if "-m packing" in c]
     lbm = [c for c in commands if "-m lbm" in c]
-    assert len(pack) == 1 and "resumable.py checkpoints/tiny/base/pack/checkpoint.h5 --keep-root checkpoints --" in pack[0]
+    assert len(pack) == 1 and "resumable.py --keep-root checkpoints checkpoints/tiny/base/pack/checkpoint.h5 --" in pack[0]
     assert len(lbm) == 2
     for h, command in zip(("2", "1"), sorted(lbm, reverse=True)):
         assert f"checkpoints/tiny/base/h{h}/permeability_x/checkpoint.h5" in command

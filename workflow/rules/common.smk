@@ -296,10 +296,10 @@ def checkpoint_file(job):
     return lambda wildcards: f"{CHECKPOINTS}/{job.format(**wildcards)}/checkpoint.h5"
 
 
-def resumable(checkpoint_param="ckpt"):
-    """The prefix of a shell command run with checkpoint and resume (scripts/resumable.py)."""
-    return (f"python {script('resumable.py')} {{params.{checkpoint_param}}} "
-            f"--keep-root {CHECKPOINTS} --")
+def resumable():
+    """The command prefix running a stage with checkpoint and resume (scripts/resumable.py),
+    for the params of a rule that also has ``ckpt=checkpoint_file(...)``."""
+    return f"python {script('resumable.py')} --keep-root {CHECKPOINTS}"
 
 
 def mpi_cores(rule):

@@ -27,9 +27,10 @@ rule permeability:
     params:
         numba_threads=lambda wildcards, threads, resources: numba_threads_per_rank(
             "lbm", threads, resources.tasks),
+        resumable=resumable(),
         ckpt=checkpoint_file("{study}/{variant}/h{resolution}/permeability_{axis}"),
         packing=lambda wildcards, input: f"--packing {input.packing}" if LBM_NEEDS_PACKING else "",
     shell:
-        "NUMBA_NUM_THREADS={params.numba_threads} " + resumable() + " "
+        "NUMBA_NUM_THREADS={params.numba_threads} {params.resumable} {params.ckpt} -- "
         "{resources.mpi} -n {resources.tasks} python -m mpi4py -m lbm {input.image} "
         "--axis {wildcards.axis} --config {input.config} {params.packing} -o {output} > {log} 2>&1"

@@ -39,8 +39,9 @@ rule pack:
     params:
         numba_threads=lambda wildcards, threads, resources: numba_threads_per_rank(
             "pack", threads, resources.tasks),
+        resumable=resumable(),
         ckpt=checkpoint_file("{study}/{variant}/pack"),
     shell:
-        "NUMBA_NUM_THREADS={params.numba_threads} " + resumable() + " "
+        "NUMBA_NUM_THREADS={params.numba_threads} {params.resumable} {params.ckpt} -- "
         "{resources.mpi} -n {resources.tasks} python -m mpi4py -m packing {input.config} "
         "-o {output} > {log} 2>&1"
