@@ -41,8 +41,8 @@ def _study(folder):
     return folder
 
 
-def _start(folder, *targets):
-    return subprocess.Popen([*COMMAND, *targets, *STUDY], cwd=folder, env=env(), stdout=subprocess.DEVNULL,
+def _start(folder, *targets, **extra_env):
+    return subprocess.Popen([*COMMAND, *targets, *STUDY], cwd=folder, env=env(**extra_env), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
 
 
@@ -149,10 +149,12 @@ def test_snakemake_killed_during_lbm_resumes_it_from_its_checkpoint(tmp_path, re
 def test_snakemake_killed_during_analysis_reuses_its_finished_measures(tmp_path, reference):
     run = _study(tmp_path / "killed")
     partial = run / "results" / "tiny" / "base" / "h1" / ".analysis.h5.partial"
-    _kill_when(_start(run, "results/tiny/base/h1/analysis.json"), partial / "connectivity.h5",
-               np.random.default_rng(4).uniform(0.0, 1.0))
+    # the tiny image's measures take milliseconds once compiled: the killed run compiles them
+    # afresh (an empty numba cache), so the kill lands while a measure still runs
+    cold = _start(run, "results/tiny/base/h1/analysis.json", NUMBA_CACHE_DIR=str(tmp_path / "cold"))
+    _kill_when(cold, partial / "connectivity.h5", np.random.default_rng(4).uniform(0.0, 1.0))
     saved = sorted(p.stem for p in partial.glob("*.h5"))
-    assert not (run / "results/tiny/base/h1/analysis.json").exists()
+    assert "connectivity" in saved and not (run / "results/tiny/base/h1/analysis.json").exists()
     again = _run(run)
     assert again.returncode == 0, again.stderr[-4000:]
     log = (run / "logs" / "tiny" / "base" / "h1" / "analyse.log").read_text()
