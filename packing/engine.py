@@ -296,7 +296,7 @@ class _Stage:
             if factor > 1.0:
                 s.r *= factor
                 s.r0 *= factor
-            self.compacted = factor < 1.0 + c.rate
+            self.compacted = bool(factor < 1.0 + c.rate)
             shift = 0.0
         else:
             axes = np.asarray(c.axes)
@@ -307,7 +307,7 @@ class _Stage:
                 self.nlist.x_build[:, axes] *= factor
                 self.scale_since_build *= factor
                 self.volume = float(np.prod(self.box))
-            self.compacted = factor > 1.0 - c.rate
+            self.compacted = bool(factor > 1.0 - c.rate)
             shift = 0.5 * (1.0 - self.scale_since_build) * (2.0 * float(s.r.max()) + self.skin)
         if self.compacted:  # the termination rule starts now
             self.best, self.best_step = -1.0, self.step + 1

@@ -4,8 +4,9 @@
 # solid-fraction profile along z that is dense at the floor and empty at the lid.
 #
 # Size knob: `types.grains.count` (300 here, ~2 s on one core). To scale by s at the same
-# bed height, multiply the count by s and the x and y edges by sqrt(s); to scale the bed
-# height too, multiply the count by s and every edge by s^(1/3).
+# bed height, multiply the count by s and the x and y edges by sqrt(s) (s = 8: 2400 grains,
+# same stages, settled and converged). A taller bed (every edge × s^(1/3)) also needs the
+# step limits of `fall` and `settle` times about s^(1/3): the grains fall further.
 # Lengths in µm; time in the engine's unit (docs/packing.md, Protocol: with `mass: area` a
 # grain resting on the floor under gravity g is pressed into it by σ ≈ g/(4k)).
 packing:

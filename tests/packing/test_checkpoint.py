@@ -116,6 +116,33 @@ def test_resume_refuses_missing_foreign_and_other_config_files(every_checkpoint,
         packing.run(dict(small_clogging(), seed=4), resume=copies[0][0])
 
 
+def test_resume_during_gravity_and_box_compaction(tmp_path, monkeypatch):
+    """Counters of the other stage kinds (box, affine shift, settle) survive a resume."""
+    cfg = {"box": [14, 14, 18], "walls": ["z"], "seed": 9, "checkpoint_every": 40,
+           "types": {"s": {"count": 80, "radius": {"law": "uniform", "min": 1.0, "max": 1.3}}},
+           "engine": {"random_force": 0.0},
+           "protocol": [{"name": "fall", "gravity": [0, 0, -0.05], "window_push": 0.0,
+                         "until": "settled", "settle_speed": 0.2, "max_steps": 400},
+                        {"name": "squeeze", "until": "max_steps", "max_steps": 300,
+                         "compaction": {"mode": "box", "target_solid_fraction": 0.5,
+                                        "rate": 1e-3, "axes": ["x", "z"]}}]}
+    saved = []
+    original = engine.write_checkpoint
+
+    def spy(so_far, arrays, meta, path):
+        original(so_far, arrays, meta, path)
+        if meta["runner"] and meta["stage_index"] == 1 and not meta["runner"]["compacted"]:
+            saved.append(shutil.copy(path, tmp_path / f"ck{len(saved)}.h5"))
+
+    monkeypatch.setattr(engine, "write_checkpoint", spy)
+    full = packing.run(cfg, checkpoint=tmp_path / "ck.h5")
+    monkeypatch.setattr(engine, "write_checkpoint", original)
+    assert saved and full.box[2] < 18 and full.box[1] == 14  # caught mid-compaction
+    packing.write(full, tmp_path / "full.h5")
+    packing.write(packing.run(cfg, resume=saved[-1]), tmp_path / "resumed.h5")
+    assert (tmp_path / "resumed.h5").read_bytes() == (tmp_path / "full.h5").read_bytes()
+
+
 def wait_for_checkpoint(path, proc, timeout=120.0):
     """Poll until the checkpoint exists (the run is still going) or the process ends."""
     deadline = time.monotonic() + timeout

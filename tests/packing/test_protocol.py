@@ -189,15 +189,15 @@ def test_frozen_types_do_not_move_and_insert_adds_spheres(tmp_path, monkeypatch)
 
 
 @pytest.mark.parametrize("mode", ["radii", "box"])
-def test_compaction_reaches_target_then_relaxes(mode):
+def test_compaction_reaches_target_then_relaxes(mode, tmp_path):
     cfg = {"box": [16, 16, 16], "seed": 2,
            "types": {"s": {"count": 150, "radius": {"law": "uniform", "min": 1.0, "max": 1.2},
                            "sigma_max": 0.05}},
            "protocol": [{"name": "c", "until": "converged", "max_steps": 10000,
                          "compaction": {"mode": mode, "target_solid_fraction": 0.45,
                                         "rate": 1e-3}}]}
-    phi0 = packing.PackingConfig.from_mapping(cfg)  # the drawn radii give ~0.25 at the start
-    p = packing.run(phi0)
+    packing.write(packing.run(cfg), tmp_path / "p.h5")  # the run record is valid JSON
+    p = packing.read(tmp_path / "p.h5")
     run = p.config["run"]
     assert run["stages"][0]["compaction_reached"] and p.converged
     assert run["solid_fraction"] == pytest.approx(0.45, rel=1e-9)
