@@ -84,7 +84,7 @@ def worker(n, seed, evaluations):
     t_ghosts = time.perf_counter() - t0
     weight = domain.work(local.nlist, local.n_owned)
     thick = domain.select_ghosts(comm, owned["x"], owned["r"], partition, box, periodic, SKIN,
-                                 cells=1)
+                                 cells=1, singles=0)
     n_local = local.x.shape[0]
     f, max_sigma = np.zeros((n_local, 3)), np.zeros(n_local)
     converged, force_free = np.zeros(n_local, np.bool_), np.zeros(n_local, np.bool_)

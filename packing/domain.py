@@ -52,6 +52,8 @@ HISTOGRAM_ROUNDS = 3
 #: cell holds about this many spheres on average, at most :data:`MAX_REACH_CELLS`.
 SPHERES_PER_REACH_CELL = 50
 MAX_REACH_CELLS = 16
+#: One sphere in this many, the largest of each rank, enters the reach map on its own.
+SPHERES_PER_SINGLE = 500
 
 #: Relative margin on the ghost criterion, so that rounding in the point-to-box distance
 #: can only add a ghost, never lose one.
@@ -394,26 +396,39 @@ def reach_cells(n_owned: int) -> int:
 
 
 def reach_map(comm, x: np.ndarray, r: np.ndarray, lo, hi, box, periodic, skin: float,
-              cells: int | None = None) -> ReachMap:
+              cells: int | None = None, singles: int | None = None) -> ReachMap:
     """Gather every rank's reach map (collective).
 
-    Each rank bins its owned centres into ``cells``³ cells over its sub-box ``[lo, hi]``
-    and keeps, per occupied cell, the bounding box of the centres and the largest radius.
-    Cells that no sphere outside the sub-box can reach (more than
-    ``r_cell + r_max + skin`` inside every face shared with another rank) are dropped: by
-    symmetry their spheres reach no other rank either. ``cells`` per axis defaults to
-    :func:`reach_cells`; ``cells=1`` gives the classic halo sized by the rank's largest
-    sphere, for comparison.
+    Each rank publishes its ``singles`` largest spheres one by one (a cell of one centre)
+    and bins the others into ``cells``³ cells over its sub-box ``[lo, hi]``, keeping per
+    occupied cell the bounding box of the centres and the largest radius: so a few large
+    spheres do not widen the halo of the fines around them. Cells that no sphere outside
+    the sub-box can reach (more than ``r_cell + r_max + skin`` inside every face shared
+    with another rank) are dropped: by symmetry their spheres reach no other rank either.
+    ``cells`` defaults to :func:`reach_cells`, ``singles`` to one per
+    :data:`SPHERES_PER_SINGLE` spheres; ``cells=1, singles=0`` gives the classic halo
+    sized by the rank's largest sphere, for comparison.
     """
     x = np.ascontiguousarray(x, dtype=float)
     r = np.ascontiguousarray(r, dtype=float)
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     box = np.asarray(box, dtype=float)
     periodic = np.asarray(periodic, dtype=bool)
+    n = x.shape[0]
     r_max = np.array([r.max(initial=0.0)])
     comm.Allreduce(MPI.IN_PLACE, r_max, op=MPI.MAX)
-    cells = reach_cells(x.shape[0]) if cells is None else cells
-    cell_of, cell_lo, cell_hi, cell_rmax = _bin_cells(x, r, lo, hi, cells)
+    cells = reach_cells(n) if cells is None else cells
+    singles = min(n, n // SPHERES_PER_SINGLE if singles is None else singles)
+    single = np.sort(np.argpartition(-r, singles - 1)[:singles]) if singles else \
+        np.zeros(0, dtype=np.int64)
+    binned = np.ones(n, dtype=bool)
+    binned[single] = False
+    cell_of, cell_lo, cell_hi, cell_rmax = _bin_cells(x[binned], r[binned], lo, hi, cells)
+    own = np.empty(n, dtype=np.int64)
+    own[binned] = cell_of
+    own[single] = cell_rmax.size + np.arange(singles)
+    cell_lo, cell_hi = np.vstack([cell_lo, x[single]]), np.vstack([cell_hi, x[single]])
+    cell_rmax = np.concatenate([cell_rmax, r[single]])
     # faces with another rank behind them: inside the box, or periodic and not the whole axis
     whole = periodic & (lo == 0.0) & (hi == box)
     open_lo = ~whole & (periodic | (lo > 0.0))
@@ -433,7 +448,7 @@ def reach_map(comm, x: np.ndarray, r: np.ndarray, lo, hi, box, periodic, skin: f
                     cell_lo=np.ascontiguousarray(table[:, :3]),
                     cell_hi=np.ascontiguousarray(table[:, 3:6]),
                     cell_rmax=np.ascontiguousarray(table[:, 6]),
-                    own_cell=row_of_cell[cell_of])
+                    own_cell=row_of_cell[own])
 
 
 @njit(cache=True, inline="always")
@@ -524,7 +539,7 @@ def ghost_mask(x, r, own_cell, candidate_start, candidates, cell_rank, cell_lo, 
 
 
 def select_ghosts(comm, x: np.ndarray, r: np.ndarray, partition: Partition, box, periodic,
-                  skin: float, cells: int | None = None) -> Halo:
+                  skin: float, cells: int | None = None, singles: int | None = None) -> Halo:
     """The halo for the current owned spheres (collective).
 
     Sphere j owned here is sent to rank b when it lies within ``r_j + r_max + skin`` of a
@@ -539,7 +554,7 @@ def select_ghosts(comm, x: np.ndarray, r: np.ndarray, partition: Partition, box,
     x = np.ascontiguousarray(x, dtype=float)
     r = np.ascontiguousarray(r, dtype=float)
     reach = reach_map(comm, x, r, partition.lo[rank], partition.hi[rank], box, periodic, skin,
-                      cells)
+                      cells, singles)
     mine = slice(reach.cell_start[rank], reach.cell_start[rank + 1])
     candidate_start, candidates = candidate_cells(
         reach.cell_lo[mine], reach.cell_hi[mine], reach.cell_rmax[mine], rank,

@@ -71,7 +71,7 @@ def check_forces(periodic, report):
     local = domain.localize(COMM, partition, owned["x"], owned["r"], owned["typ"], box, periodic,
                             naive.SKIN)
     thick = domain.select_ghosts(COMM, owned["x"], owned["r"], partition, box, periodic,
-                                 naive.SKIN, cells=1)
+                                 naive.SKIN, cells=1, singles=0)
     f, max_sigma, converged, force_free, _, _ = serial_forces(local.x, local.r, local.typ, box,
                                                               periodic, local.nlist)
     n = local.n_owned

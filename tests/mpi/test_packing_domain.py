@@ -195,7 +195,7 @@ def test_every_interacting_sphere_is_a_ghost_and_fines_have_a_thin_halo(report, 
     assert all(got["ghosts_foreign"]) and all(got["ghosts_unique"])
     assert all(g >= q for g, q in zip(got["ghosts"], got["required_ghosts"]))
     thin, thick = sum(got["ghosts"]), sum(got["ghosts_largest_sphere_halo"])
-    assert thin < 0.6 * thick, (thin, thick)
+    assert thin < 0.3 * thick, (thin, thick)
 
 
 @pytest.mark.mpi
