@@ -1,11 +1,13 @@
 """Protocol examples: run each, measure its structure beside the uncorrelated baseline, draw it.
 
 For every example in ``config/examples/`` (``clogging``, ``sedimentation``, ``compaction``,
-``multiscale``) this runs ``packing.run`` on the file as shipped (``--scale`` multiplies every
-sphere count and the box volume, at constant density), computes
-``packing.structure.structure_report`` beside its baseline (``uncorrelated_placement``), prints
-one JSON object and writes ``docs/img/protocol_<example>.png``: a voxelized slice through the
-packing (coloured by type) beside the metric that shows what the protocol does:
+``multiscale``) this runs ``packing.run`` on the file as shipped (``--scale S``, or
+``--scale EXAMPLE=S`` for one example, multiplies every sphere count and the box volume, at
+constant density), computes ``packing.structure.structure_report`` beside its baseline
+(``uncorrelated_placement``), prints one JSON object and writes
+``docs/img/protocol_<example>.png``: a voxelized slice through the packing (coloured by type;
+for clogging and multiscale also a pyvista rendering of the central part, where the fines on
+the grains show) beside the metric that shows what the protocol does:
 
 - clogging: the fines' gap to the nearest grain surface (over the fine radius), packing vs
   fines placed uniformly in the pore space of the same frozen grains, with the fraction within
@@ -17,7 +19,7 @@ packing (coloured by type) beside the metric that shows what the protocol does:
 
 Usage::
 
-    python benchmarks/packing_protocols.py [--examples clogging ...] [--scale 1] \
+    python benchmarks/packing_protocols.py [--examples clogging ...] [--scale [EXAMPLE=]S ...] \
         [--out benchmarks/out/protocols] [--img docs/img]
 """
 from __future__ import annotations
@@ -25,6 +27,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -32,6 +35,8 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")  # pyvista renders offscreen (EGL)
+os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
@@ -43,7 +48,6 @@ from voxelize import voxelize  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = ("clogging", "sedimentation", "compaction", "multiscale")
-TYPE_COLOURS = ("#c8a165", "#4f7fbf", "#b5523b", "#5e9e5a", "#8a6bb0", "#d0b23a")
 
 
 def scaled_section(section: dict, scale: float) -> dict:
@@ -75,47 +79,87 @@ def gravity_axis(p) -> int:
     return int(walled[0]) if walled.size else 2
 
 
-def draw_slice(ax, p, normal: int) -> None:
-    """A one-voxel slab through the box middle, perpendicular to ``normal``, coloured by type
-    (0 pore, white)."""
+def slab_labels(p, normal: int, lo_in_plane, hi_in_plane, h: float) -> np.ndarray:
+    """Voxel labels (0 pore, 1 + type) of a one-voxel slab through the box middle,
+    perpendicular to ``normal``, over the in-plane window [lo, hi); rows upward."""
     box = np.asarray(p.box, dtype=float)
-    h = np.delete(box, normal).max() / 450.0  # ~450 voxels across: fine enough, ≤ 200 kB
-    lo, hi = np.zeros(3), box.copy()
+    in_plane = [a for a in range(3) if a != normal]
+    lo, hi = np.zeros(3), np.zeros(3)
+    lo[in_plane], hi[in_plane] = lo_in_plane, hi_in_plane
     lo[normal], hi[normal] = 0.5 * box[normal] - 0.5 * h, 0.5 * box[normal] + 0.5 * h
     labels = voxelize(p.center, p.radius, box, h, types=p.type, periodic=p.periodic,
                       region=np.concatenate([lo, hi]))
-    image = np.squeeze(labels, axis=normal).T  # rows: second in-plane axis, upward
-    colours = ["white"] + [TYPE_COLOURS[t % len(TYPE_COLOURS)] for t in range(len(p.type_names))]
-    cmap = matplotlib.colors.ListedColormap(colours)
+    return np.squeeze(labels, axis=normal).T
+
+
+def show_labels(ax, p, image, extent, legend=True) -> None:
+    colours = ["white"] + [f"C{t + 1}" for t in range(len(p.type_names))]  # C0: the curves
+    ax.imshow(image, origin="lower", cmap=matplotlib.colors.ListedColormap(colours),
+              vmin=-0.5, vmax=len(colours) - 0.5, extent=extent, interpolation="nearest")
+    if legend:
+        for t, name in enumerate(p.type_names):
+            ax.plot([], [], "s", color=colours[t + 1],
+                    label=f"{name} ({np.count_nonzero(p.type == t)})")
+        ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+
+
+def draw_slice(ax, p, normal: int) -> None:
+    """The slab through the box middle perpendicular to ``normal``, coloured by type (pore
+    white)."""
+    box = np.asarray(p.box, dtype=float)
     u, v = [a for a in range(3) if a != normal]
-    ax.imshow(image, origin="lower", cmap=cmap, vmin=-0.5, vmax=len(colours) - 0.5,
-              extent=(0, box[u], 0, box[v]), interpolation="nearest")
-    for t, name in enumerate(p.type_names):
-        ax.plot([], [], "s", color=colours[t + 1], label=f"{name} ({np.count_nonzero(p.type == t)})")
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    h = max(box[u], box[v]) / 450.0  # ~450 voxels across: fine enough, ≤ 200 kB
+    show_labels(ax, p, slab_labels(p, normal, (0, 0), (box[u], box[v]), h),
+                (0, box[u], 0, box[v]))
     ax.set_xlabel(f"{structure.AXES[u]} (µm)")
     ax.set_ylabel(f"{structure.AXES[v]} (µm)")
     ax.set_title(f"slice {structure.AXES[normal]} = {0.5 * box[normal]:.0f} µm, h = {h:.2g} µm",
                  fontsize=9)
 
 
+def draw_rendering(ax, p, fraction=0.5) -> None:
+    """pyvista rendering (offscreen, fixed camera) of every sphere whose centre lies in the
+    central cube of ``fraction`` of the box edges, coloured as in the slice: the fines on
+    and between the grains in 3-D, which a plane cut cannot show."""
+    import pyvista as pv
+
+    box = np.asarray(p.box, dtype=float)
+    lo, hi = box * (0.5 - fraction / 2), box * (0.5 + fraction / 2)
+    inside = np.all((p.center >= lo) & (p.center < hi), axis=1)
+    plotter = pv.Plotter(off_screen=True, window_size=(700, 700))
+    for t in np.unique(p.type[inside]):
+        chosen = inside & (p.type == t)
+        points = pv.PolyData(p.center[chosen])
+        points["radius"] = p.radius[chosen]
+        sphere = pv.Sphere(radius=1.0, theta_resolution=28, phi_resolution=18)
+        plotter.add_mesh(points.glyph(geom=sphere, scale="radius", orient=False),
+                         color=matplotlib.colors.to_hex(f"C{t + 1}"), smooth_shading=True)
+    centre = (lo + hi) / 2
+    eye = centre + np.linalg.norm(hi - lo) * np.array([0.9, -1.2, 0.8])
+    plotter.camera_position = [tuple(eye), tuple(centre), (0.0, 0.0, 1.0)]
+    plotter.camera.view_angle = 30.0
+    ax.imshow(plotter.screenshot(return_img=True))
+    plotter.close()
+    ax.set_axis_off()
+    ax.set_title(f"rendering: centres in the central {fraction:g} of the box "
+                 f"({np.count_nonzero(inside)} spheres)", fontsize=9)
+
+
 def solid_fraction_history(ax, p) -> None:
-    """Σ V_i / V_box against the step over every stage (per-stage steps laid end to end),
-    with any compaction target."""
-    offset = 0.0
-    for index, (stage, hist) in enumerate(p.history.items()):
-        if "solid_fraction" not in hist:
-            continue
-        steps = offset + np.asarray(hist["step"], dtype=float)
-        ax.plot(steps, hist["solid_fraction"], color=f"C{index}", label=stage)
-        if index:
-            ax.axvline(offset, color="0.7", lw=0.8)
-        offset = steps[-1] if steps.size else offset
+    """Σ V_i / V_box against the run's step over every stage (history steps count over the
+    whole run; stages ordered by their first step, as HDF5 lists groups by name), with any
+    compaction target."""
+    stages = sorted((item for item in p.history.items() if "solid_fraction" in item[1]),
+                    key=lambda item: item[1]["step"][0] if len(item[1]["step"]) else 0)
+    for index, (stage, hist) in enumerate(stages):
+        ax.plot(hist["step"], hist["solid_fraction"], color=f"C{index}", label=stage)
+        if index and len(hist["step"]):
+            ax.axvline(hist["step"][0], color="0.7", lw=0.8)
     for stage in p.config.get("protocol", []):
         target = (stage.get("compaction") or {}).get("target_solid_fraction")
         if target is not None:
             ax.axhline(target, color="C3", ls=":", label=f"target {target:g}")
-    ax.set_xlabel("step (stages end to end)")
+    ax.set_xlabel("step")
     ax.set_ylabel("solid fraction Σ V_i / V_box")
     ax.legend(fontsize=8)
 
@@ -128,22 +172,28 @@ def pair_of(report, small_first=True) -> str:
 
 
 def figure(example, p, report, path) -> None:
-    """Slice of the packing beside the example's metric (and its baseline)."""
-    panels = {"compaction": 3}.get(example, 2)
-    fig, axes = plt.subplots(1, panels, figsize=(4.6 * panels, 4.2), constrained_layout=True,
-                             gridspec_kw={"width_ratios": [1.0] + [1.25] * (panels - 1)})
-    axis = gravity_axis(p)
+    """Slice of the packing (and a zoom where fines are involved) beside the example's
+    metric and its baseline."""
+    zoom = example in ("clogging", "multiscale")
+    metrics = 2 if example == "compaction" else 1
+    widths = [1.0] * (1 + zoom) + [1.3] * metrics
+    fig, axes = plt.subplots(1, len(widths), figsize=(4.4 * len(widths), 4.2),
+                             constrained_layout=True, gridspec_kw={"width_ratios": widths})
     draw_slice(axes[0], p, normal=1 if example == "sedimentation" else 2)
+    if zoom:
+        draw_rendering(axes[1], p)
+    first = axes[1 + zoom]
     if example == "clogging":
-        structure.plot_gap_distribution(axes[1], report, pair_of(report))
+        structure.plot_gap_distribution(first, report, pair_of(report))
     elif example == "sedimentation":
-        structure.plot_profile(axes[1], report, structure.AXES[axis])
-        axes[1].set_xlabel(f"height {structure.AXES[axis]} (µm), gravity along it")
+        axis = structure.AXES[gravity_axis(p)]
+        structure.plot_profile(first, report, axis)
+        first.set_xlabel(f"height {axis} (µm), gravity along it")
     elif example == "compaction":
-        solid_fraction_history(axes[1], p)
+        solid_fraction_history(first, p)
         structure.plot_coordination(axes[2], report)
     else:
-        structure.plot_rdf(axes[1], report, pair_of(report, small_first=False), "gap")
+        structure.plot_rdf(first, report, pair_of(report, small_first=False), "gap")
     fig.suptitle(f"{example}: {p.n} spheres, box {' x '.join(f'{b:.0f}' for b in p.box)} µm",
                  fontsize=11)
     fig.savefig(path, dpi=90)
@@ -155,7 +205,8 @@ def run_example(example, args) -> dict:
     if not config_path.exists():
         return {"example": example, "missing": str(config_path)}
     section = yaml.safe_load(config_path.read_text())["packing"]
-    section = scaled_section(section, args.scale)
+    scale = args.scales.get(example, args.scales.get("*", 1.0))
+    section = scaled_section(section, scale)
     start = time.perf_counter()
     p = packing.run(section)
     pack_seconds = time.perf_counter() - start
@@ -175,7 +226,7 @@ def run_example(example, args) -> dict:
     figure(example, p, report, image)
     run = p.config.get("run", {})
     return {"example": example, "config": str(config_path),
-            "scale": args.scale, "n": p.n, "box": [float(b) for b in p.box],
+            "scale": scale, "n": p.n, "box": [float(b) for b in p.box],
             "steps": p.steps, "converged": p.converged, "packing_file": packing_file,
             "stages": [{k: s.get(k) for k in ("name", "steps", "termination")}
                        for s in run.get("stages", [])],
@@ -190,12 +241,19 @@ def main(argv=None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--examples", nargs="+", choices=EXAMPLES, default=list(EXAMPLES))
     parser.add_argument("--examples-dir", type=Path, default=REPO / "config" / "examples")
-    parser.add_argument("--scale", type=float, default=1.0,
-                        help="multiply sphere counts and box volume (default 1: as shipped)")
+    parser.add_argument("--scale", nargs="+", default=["1"], metavar="[EXAMPLE=]S",
+                        help="multiply sphere counts and box volume by S (default 1: as "
+                             "shipped); EXAMPLE=S for one example, a plain S for the others")
     parser.add_argument("--seed", type=int, default=0, help="seed of the baseline placement")
     parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "out" / "protocols")
     parser.add_argument("--img", type=Path, default=REPO / "docs" / "img")
     args = parser.parse_args(argv)
+    args.scales = {}
+    for item in args.scale:
+        name, _, value = item.rpartition("=")
+        if name and name not in EXAMPLES:
+            parser.error(f"--scale {item}: {name!r} is not one of {', '.join(EXAMPLES)}")
+        args.scales[name or "*"] = float(value)
     args.out.mkdir(parents=True, exist_ok=True)
     args.img.mkdir(parents=True, exist_ok=True)
     results = []

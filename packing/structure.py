@@ -764,6 +764,9 @@ def plot_rdf(ax, report: dict, pair: str, variable: str = "gap") -> None:
         ax.plot(0.5 * (edges[1:] + edges[:-1]), report[f"{prefix}rdf_{variable}.{pair}.g"],
                 drawstyle="steps-mid", lw=1.4, **style)
     ax.axhline(1.0, color="0.7", lw=0.8)
+    if np.nanmax(report[f"rdf_{variable}.{pair}.g"]) > 20:  # a contact peak: show 1 beside it
+        ax.set_yscale("log")
+        ax.set_ylim(bottom=0.05)
     a, b = pair.split(".")
     ax.set_xlabel(f"{a}–{b} centre distance (µm)" if variable == "distance"
                   else f"{a}–{b} surface gap / smaller radius")
