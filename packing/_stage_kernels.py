@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import njit, prange
 
 from ._kernels import _min_image
 
@@ -55,3 +55,38 @@ def accept_candidates(x, r, start, nbr, box, periodic, n_fixed, tolerance, accep
         if ok:
             n_accepted += 1
     return n_accepted
+
+
+@njit(cache=True, parallel=True)
+def require_partner_types(x, r, typ, start, nbr, box, periodic, needs_t, contact_tolerance,
+                          converged):
+    """Withdraw convergence from spheres that touch no partner of a required type.
+
+    A sphere of type t with any ``needs_t[t, :]`` counts as converged only if some listed
+    partner j with ``needs_t[t, typ[j]]`` touches it (σ_ij > −``contact_tolerance``); walls
+    do not count. Updates ``converged`` and returns the number of converged spheres.
+    """
+    n_converged = 0
+    for i in prange(x.shape[0]):
+        ti = typ[i]
+        required = False
+        for t in range(needs_t.shape[1]):
+            required = required or needs_t[ti, t]
+        if converged[i] and required:
+            touching = False
+            for m in range(start[i], start[i + 1]):
+                j = nbr[m]
+                if not needs_t[ti, typ[j]]:
+                    continue
+                d0 = _min_image(x[i, 0] - x[j, 0], box[0], periodic[0])
+                d1 = _min_image(x[i, 1] - x[j, 1], box[1], periodic[1])
+                d2 = _min_image(x[i, 2] - x[j, 2], box[2], periodic[2])
+                rsum = r[i] + r[j]
+                ell = rsum - abs(r[i] - r[j])
+                if rsum - math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) > -contact_tolerance * ell:
+                    touching = True
+                    break
+            converged[i] = touching
+        if converged[i]:
+            n_converged += 1
+    return n_converged

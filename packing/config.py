@@ -335,7 +335,7 @@ class CompactionConfig:
 
 
 _STAGE_KEYS = ("name", "sigma_max", "k", "gravity", "gravity_types", "mobile", "freeze",
-               "insert", "compaction")
+               "insert", "compaction", "attach_to")
 
 
 @dataclass(frozen=True)
@@ -360,6 +360,9 @@ class StageConfig:
         Spheres placed into the pore space at the stage start.
     compaction : CompactionConfig or None
         Growth of the radii or shrink of the box toward a target solid fraction.
+    attach_to : tuple of tuple of bool
+        ``attach_to[t][u]``: a sphere of type t counts as converged only when it touches a
+        sphere of some type u with this flag (rows of False: no such requirement).
     """
 
     name: str
@@ -371,6 +374,7 @@ class StageConfig:
     gravity_types: tuple = ()
     insert: tuple = ()
     compaction: CompactionConfig | None = None
+    attach_to: tuple = ()
 
     def to_dict(self, type_names) -> dict:
         out = {"name": self.name, **self.params.to_dict()}
@@ -381,6 +385,8 @@ class StageConfig:
         out["gravity_types"] = [n for n, on in zip(type_names, self.gravity_types) if on]
         out["insert"] = {type_names[b.type]: b.to_dict() for b in self.insert}
         out["compaction"] = None if self.compaction is None else self.compaction.to_dict()
+        out["attach_to"] = {name: [u for u, on in zip(type_names, row) if on]
+                            for name, row in zip(type_names, self.attach_to) if any(row)}
         return out
 
 
@@ -424,6 +430,17 @@ def _mobile(prefix, mapping, types):
                               f"types not set mobile: true in {prefix}.mobile ({name} is)")
         mobile[name] = value and not freeze
     return tuple(mobile.values())
+
+
+def _attach_to(prefix, value, names):
+    """Per type, the types it must touch to count as converged (T × T booleans)."""
+    rows = {name: (False,) * len(names) for name in names}
+    if value is not None:
+        _check_keys(f"{prefix}.attach_to", value, names)
+        for name, partners in value.items():
+            rows[name] = _type_names_list(f"{prefix}.attach_to.{name}", partners, names,
+                                          (False,) * len(names))
+    return tuple(rows.values())
 
 
 def _gravity(prefix, value, walls):
@@ -543,6 +560,7 @@ def _stage_from_mapping(index, mapping, engine, types, walls):
         gravity_types=_type_names_list(f"{prefix}.gravity_types", mapping.get("gravity_types"),
                                        names, (True,) * len(types)),
         compaction=_compaction(prefix, mapping.get("compaction")),
+        attach_to=_attach_to(prefix, mapping.get("attach_to"), names),
     )
 
 

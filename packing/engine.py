@@ -165,6 +165,8 @@ class _Stage:
         self.gravity = np.array(stage.gravity, dtype=float)
         self.gravity_t = np.array(stage.gravity_types, dtype=np.bool_)
         self.has_gravity = bool(np.any(self.gravity != 0) and np.any(self.gravity_t))
+        self.attach_t = np.array(stage.attach_to, dtype=np.bool_)
+        self.has_attach = bool(self.attach_t.any())
         self.periodic = np.asarray(cfg.periodic, dtype=np.bool_)
         self.law = _kernels.FORCE_LAWS.index(p.force_law)
         self.attraction = p.attraction_range if p.attraction_range is not None else skin
@@ -230,13 +232,17 @@ class _Stage:
         self.update_moving()
 
     def compute_forces(self):
-        """Forces (window, walls, gravity), overlaps and convergence flags at the current
-        positions."""
+        """Forces (window, walls, gravity), overlaps and convergence flags (with the stage's
+        ``attach_to`` requirement) at the current positions."""
         s, p, nl = self.state, self.stage.params, self.nlist
         self.n_converged, self.max_overlap = _kernels.forces(
             s.x, s.r, s.typ, self.sigma_max_t, self.k_t, self.require_contact_t, nl.start,
             nl.nbr, self.box, self.periodic, self.law, self.attraction, p.contact_tolerance,
             p.window_push, s.f, s.max_sigma, s.converged, s.force_free)
+        if self.has_attach:
+            self.n_converged = _stage_kernels.require_partner_types(
+                s.x, s.r, s.typ, nl.start, nl.nbr, self.box, self.periodic, self.attach_t,
+                p.contact_tolerance, s.converged)
         if self.has_gravity:
             _stage_kernels.add_gravity(s.f, s.inv_mass, s.typ, self.gravity_t, self.gravity,
                                        s.force_free)

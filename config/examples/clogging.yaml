@@ -31,6 +31,7 @@ packing:
       freeze: [grains]           # the framework stays exactly where it is
       random_force: 0.5          # fines search at half the displacement cap per step
       attraction_range: 0.0      # no pull toward a nearby fine: fines stop where they first touch
+      attach_to: {fines: [grains]}   # ... a grain: a fine resting only on fines keeps searching
       until: converged           # every fine attached to a grain or to an attached fine
       max_steps: 30000
       stagnation_window: 5000

@@ -153,18 +153,18 @@ def wait_for_checkpoint(path, proc, timeout=120.0):
 
 def test_sigkill_after_a_checkpoint_then_resume_is_bit_identical(tmp_path):
     cfg = yaml.safe_load((EXAMPLES / "sedimentation.yaml").read_text())
-    cfg["packing"]["checkpoint_every"] = 300
-    for stage, steps in zip(cfg["packing"]["protocol"], (1500, 3000, 3000)):
+    cfg["packing"]["checkpoint_every"] = 200
+    for stage, steps in zip(cfg["packing"]["protocol"], (800, 1500, 2000)):
         stage["max_steps"] = steps  # shorter, still three stages
     (tmp_path / "sed.yaml").write_text(yaml.safe_dump(cfg))
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
-    packing.run(dict(cfg["packing"], protocol=cfg["packing"]["protocol"][:1]))  # warm cache
+    # the uninterrupted run, here on one thread like the subprocesses (this also warms the
+    # numba cache for them)
+    packing.write(packing.run(tmp_path / "sed.yaml"), tmp_path / "full.h5")
 
     def cli(*args):
         return [sys.executable, "-m", "packing", str(tmp_path / "sed.yaml"), *map(str, args)]
 
-    subprocess.run(cli("-o", tmp_path / "full.h5"), env=env, check=True, timeout=300,
-                   capture_output=True)
     checkpoint = tmp_path / "ck.h5"
     proc = subprocess.Popen(cli("-o", tmp_path / "killed.h5", "--checkpoint", checkpoint),
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -52,7 +52,7 @@ def test_protocol_keys_resolve_per_type():
         {"name": "frame", "until": "settled", "gravity": [0, 0, -0.5],
          "gravity_types": ["grains"]},
         {"name": "clog", "insert": {"fines": {"count": 60, "tolerance": 0.1}},
-         "freeze": ["grains"]},
+         "freeze": ["grains"], "attach_to": {"fines": ["grains"]}},
         {"name": "more", "insert": ["fines"],
          "compaction": {"mode": "box", "target_solid_fraction": 0.4, "axes": ["z"]}}]))
     frame, clog, more = cfg.protocol
@@ -60,6 +60,8 @@ def test_protocol_keys_resolve_per_type():
     assert frame.params.until == "settled" and frame.insert == () and frame.mobile == (True,
                                                                                        True)
     assert clog.mobile == (False, True) and clog.gravity_types == (True, True)
+    assert clog.attach_to == ((False, False), (True, False))
+    assert frame.attach_to == ((False, False), (False, False))
     assert [(b.type, b.count, b.tolerance) for b in clog.insert] == [(1, 60, 0.1)]
     assert [(b.type, b.count, b.tolerance) for b in more.insert] == [(1, 40, None)]
     assert more.compaction.axes == (False, False, True) and more.compaction.rate == 1e-4
@@ -127,6 +129,10 @@ def test_walls_by_axis_name():
     ({"protocol": [{"until": "settled", "settle_speed": 0}]},
      "packing.protocol[0].settle_speed", "> 0"),
     ({"checkpoint_every": -5}, "packing.checkpoint_every", ">= 0"),
+    ({"protocol": [{"attach_to": {"fines": "grains"}}]}, "packing.protocol[0].attach_to.fines",
+     "list of type names"),
+    ({"protocol": [{"attach_to": {"sand": ["grains"]}}]}, "packing.protocol[0].attach_to.sand",
+     "allowed keys"),
 ])
 def test_bad_config_names_key_value_and_allowed(changes, key, words):
     with pytest.raises(ConfigError) as err:

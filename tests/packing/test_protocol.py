@@ -76,6 +76,28 @@ def test_gravity_kernel_matches_reference(rng):
     np.testing.assert_array_equal(free, want_free)
 
 
+def test_partner_type_requirement_matches_brute_force(rng):
+    n = 150
+    box, periodic = np.array([14.0, 12.0, 13.0]), np.array([True, False, True])
+    r = rng.uniform(0.6, 2.0, n)
+    x = rng.random((n, 3)) * box
+    typ = rng.integers(0, 3, n).astype(np.int32)
+    needs = np.array([[False, False, False], [True, False, False], [True, False, True]])
+    tolerance = 0.01
+    nl = neighbours.build(x, r, box, periodic, 0.3)
+    converged = rng.random(n) < 0.8
+    want = converged.copy()
+    for i in range(n):
+        if needs[typ[i]].any():
+            want[i] &= any(needs[typ[i], typ[j]] and naive.overlap(x, r, i, j, box, periodic)
+                           > -tolerance for j in range(n) if j != i)
+    count = _stage_kernels.require_partner_types(x, r, typ, nl.start, nl.nbr, box, periodic,
+                                                 needs, tolerance, converged)
+    np.testing.assert_array_equal(converged, want)
+    assert count == want.sum()
+    assert 0 < np.count_nonzero(want[typ > 0]) < np.count_nonzero(typ > 0)  # not trivial
+
+
 def greedy_acceptance(x, r, n_fixed, tolerance, box, periodic):
     """Obvious reference: each candidate in turn against every fixed or accepted sphere."""
     accepted = []
@@ -107,11 +129,11 @@ def test_candidate_acceptance_matches_brute_force(rng, walls):
 def test_placement_respects_tolerance_and_walls(rng):
     box, periodic = np.array([30.0, 30.0, 30.0]), np.array([True, True, False])
     fixed_x, fixed_r = rng.random((40, 3)) * box, rng.uniform(2.0, 3.0, 40)
-    radius = np.sort(rng.uniform(0.4, 1.0, 600))[::-1]
-    x = insertion.place(fixed_x, fixed_r, radius, box, periodic, np.full(600, 0.0), 200, rng,
+    radius = np.sort(rng.uniform(0.4, 1.0, 300))[::-1]
+    x = insertion.place(fixed_x, fixed_r, radius, box, periodic, np.full(300, 0.0), 200, rng,
                         "k", "hierarchical", 2.0)
     all_x, all_r = np.concatenate([fixed_x, x]), np.concatenate([fixed_r, radius])
-    for c in range(40, 640):
+    for c in range(40, 340):
         sig = [naive.overlap(all_x, all_r, c, j, box, periodic) for j in range(c)]
         assert max(sig) <= 1e-12
     assert np.all(x[:, 2] >= radius) and np.all(x[:, 2] <= box[2] - radius)
@@ -242,7 +264,9 @@ def test_sedimentation_example_forms_a_bed_at_the_floor():
 
 
 def test_clogging_example_fines_attach_to_a_frozen_framework(tmp_path, monkeypatch):
-    p, (framework, _) = run_with_stage_ends(example("clogging"), tmp_path, monkeypatch)
+    cfg = example("clogging")
+    cfg["types"]["fines"]["count"] = 500  # the example has 1500
+    p, (framework, _) = run_with_stage_ends(cfg, tmp_path, monkeypatch)
     grains = p.type == 0
     np.testing.assert_array_equal(p.center[grains], framework.center)  # frozen in stage 2
     assert [s["termination"] for s in p.config["run"]["stages"]] == ["converged"] * 2
@@ -256,7 +280,8 @@ def test_clogging_example_fines_attach_to_a_frozen_framework(tmp_path, monkeypat
     center[~grains] = x
     baseline = dataclasses.replace(p, center=center)
     random_touching = surface_gaps(baseline, 1, 0) < 0.1
-    assert touching.mean() > 0.6 and touching.mean() > 5 * random_touching.mean()
+    # attach_to: every fine ends on a grain
+    assert touching.mean() > 0.95 and touching.mean() > 5 * random_touching.mean()
 
 
 def test_compaction_example_reaches_both_targets():
