@@ -32,6 +32,7 @@ packing:
       insert: {fines: {tolerance: 0.0}}
       freeze: [grains]
       attraction_range: 0.0
+      attach_to: {fines: [grains]}   # a fine resting only on fines keeps searching
       random_force: 0.3          # fines search at 0.3 × the displacement cap per step
       damping: 10.0              # 1/time, ~10 × auto: a fine that touches stops within ~2 steps
       radius_rate: 1.0e-3        # a fine wedged at a grain contact for 200 steps shrinks,
