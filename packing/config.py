@@ -217,7 +217,9 @@ class EngineParams:
         Record diagnostics every this many steps.
     settle_speed : float
         ``until: settled`` ends the stage once the mass-weighted RMS displacement per step of
-        the moving spheres is below this fraction of the displacement cap.
+        the moving spheres is below this fraction of a reference step: the damped free-fall
+        step |g|·dt/γ in a stage with gravity (or the displacement cap if smaller), else the
+        displacement cap.
     """
 
     max_steps: int = 100_000
