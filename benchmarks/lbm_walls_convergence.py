@@ -23,6 +23,9 @@ SCHEMES = ("halfway", "cli", "bouzidi")
 
 
 def main():
+    if len(sys.argv) == 3 and sys.argv[1] == "--figure-from":  # redraw from a saved JSON
+        _figure(json.loads(Path(sys.argv[2]).read_text()), REPO / "docs" / "img" / "lbm_walls_convergence.png")
+        return
     nodes = [6, 12, 24, 48]
     out = dict(tau=1.5, magic=3 / 16, tolerance=1e-10, machine="shared 2-core VM",
                load_average_start=os.getloadavg(), runs=[])
@@ -53,6 +56,8 @@ def _figure(out, path):
                           label=f"{run['scheme']} (order {run['observed_order']:.2f})")
         w = np.array(out["runs"][0]["widths"])
         ax.loglog(w, 0.5 * (w / w[0]) ** -2, "k:", label="slope −2")
+        ax.set_xticks([6, 12, 24, 48], ["6", "12", "24", "48"])
+        ax.minorticks_off()
         ax.set_title(f"walls δ = {distance} beyond the nodes")
         ax.set_xlabel("slit width H (voxels)")
         ax.legend(fontsize=7)
