@@ -241,6 +241,13 @@ def test_simple_cubic_array_within_3_percent_at_d24(fraction):
     assert r.k_lattice == pytest.approx(G.zick_homsy_permeability(cell, radius, fraction), rel=0.03)
 
 
+def test_float32_tracks_float64_with_interpolated_bounce_back():
+    solid, spheres, _ = _sphere_case(12, 0.343)
+    k = [permeability(solid, precision=p, bounce_back="cli", spheres=spheres, tolerance=1e-7,
+                      progress=False).k_lattice for p in ("float64", "float32")]
+    assert k[1] == pytest.approx(k[0], rel=1e-5)
+
+
 def test_two_lattice_and_aa_agree_with_interpolated_bounce_back():
     solid, spheres, _ = _sphere_case(10, 0.216)
     runs = [permeability(solid, axis="y", bounce_back="cli", spheres=spheres, streaming=s,
