@@ -81,7 +81,7 @@ def _choice(key, value, choices):
 def _check_keys(prefix, mapping, allowed):
     if not isinstance(mapping, dict):
         raise ConfigError(prefix, mapping, f"a mapping with keys {sorted(allowed)}")
-    for key in sorted(set(mapping) - set(allowed)):
+    for key in sorted(set(mapping) - set(allowed), key=str):  # keys of any type
         raise ConfigError(f"{prefix}.{key}", mapping[key],
                           f"no such key; allowed keys: {sorted(allowed)}")
 

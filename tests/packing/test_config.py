@@ -98,6 +98,7 @@ def test_walls_by_axis_name():
     ({"protocol": [{"sigma_max": {"sand": 0.1}}]}, "packing.protocol[0].sigma_max.sand",
      "allowed keys"),
     ({"protocol": [{"colour": 1}]}, "packing.protocol[0].colour", "allowed keys"),
+    ({"protocol": [{"": None, 0: None}]}, "packing.protocol[0].", "allowed keys"),
     ({"protocol": [{"gravity": [0, 0, -1]}]}, "packing.protocol[0].gravity[2]", "periodic"),
     ({"walls": ["z"], "protocol": [{"gravity": [0, -1]}]}, "packing.protocol[0].gravity",
      "three accelerations"),
