@@ -5,7 +5,8 @@
 # surfaces, compared with an uncorrelated placement by packing.structure.
 #
 # Size knob: multiply both counts by s and every box edge by s^(1/3) (same densities).
-# Here 60 grains and 1500 fines, a few seconds on one core. Lengths in µm.
+# Here 60 grains and 1500 fines, ~20 s on one shared core (the fast test uses 500 fines).
+# Lengths in µm.
 packing:
   box: [60, 60, 60]              # periodic on every axis
   seed: 3

@@ -6,7 +6,8 @@
 # framework, freezing and release, per-stage σ_max.
 #
 # Size knob: multiply both counts by s and every box edge by s^(1/3). Here 60 grains and
-# 4000 fines (a few seconds on one core); the paper's scale is s ≈ 250 (10⁶ spheres).
+# 4000 fines (about a minute on one shared core; the fast test runs it with 600 fines); the
+# paper's scale is s ≈ 250 (10⁶ spheres).
 # Lengths in µm.
 packing:
   box: [232, 232, 232]           # periodic; > 2 × (2 r_max + skin) on every axis
