@@ -298,15 +298,20 @@ class InsertConfig:
         Rounds of random placement: each round draws new positions for the spheres not yet
         placed and keeps those that fit; a :class:`pipeline_common.ConfigError` after this
         many rounds if some are left.
+    region : tuple of (float, float)
+        Per axis x, y, z, the slab [lo, hi] of the box (as fractions of its edge) that the
+        centres are drawn in.
     """
 
     type: int
     count: int
     tolerance: float | None = None
     attempts: int = 200
+    region: tuple = ((0.0, 1.0),) * 3
 
     def to_dict(self) -> dict:
-        return {"count": self.count, "tolerance": self.tolerance, "attempts": self.attempts}
+        return {"count": self.count, "tolerance": self.tolerance, "attempts": self.attempts,
+                "region": {axis: list(span) for axis, span in zip(AXES, self.region)}}
 
 
 @dataclass(frozen=True)
@@ -476,7 +481,7 @@ def _inserts(prefix, value, types):
     for name, spec in value.items():
         key = f"{prefix}.insert.{name}"
         spec = {} if spec is None else spec
-        _check_keys(key, spec, ("count", "tolerance", "attempts"))
+        _check_keys(key, spec, ("count", "tolerance", "attempts", "region"))
         batches[name] = {
             "count": _number(f"{key}.count", spec.get("count"), minimum=0, integer=True,
                              optional=True),
@@ -484,8 +489,26 @@ def _inserts(prefix, value, types):
                                  maximum=0.999, optional=True),
             "attempts": _number(f"{key}.attempts", spec.get("attempts", 200), minimum=1,
                                 integer=True),
+            "region": _region(f"{key}.region", spec.get("region")),
         }
     return batches
+
+
+def _region(key, value):
+    """``{axis: [lo, hi]}`` fractions of the box edges (axes not named: the whole edge)."""
+    region = {axis: (0.0, 1.0) for axis in AXES}
+    if value is None:
+        return tuple(region.values())
+    _check_keys(key, value, AXES)
+    for axis, span in value.items():
+        if not isinstance(span, (list, tuple)) or len(span) != 2:
+            raise ConfigError(f"{key}.{axis}", span, "[lo, hi], fractions of the box edge")
+        lo, hi = (_number(f"{key}.{axis}", v, minimum=0, maximum=1,
+                          allowed="[lo, hi] with 0 <= lo < hi <= 1") for v in span)
+        if lo >= hi:
+            raise ConfigError(f"{key}.{axis}", span, "[lo, hi] with 0 <= lo < hi <= 1")
+        region[axis] = (lo, hi)
+    return tuple(region.values())
 
 
 def _resolve_insert_counts(batches_per_stage, types, counts):
@@ -516,7 +539,7 @@ def _resolve_insert_counts(batches_per_stage, types, counts):
             count = spec["count"] if spec["count"] is not None else rest
             resolved[i].append(InsertConfig(type=t_index, count=count,
                                             tolerance=spec["tolerance"],
-                                            attempts=spec["attempts"]))
+                                            attempts=spec["attempts"], region=spec["region"]))
     return [tuple(r) for r in resolved]
 
 

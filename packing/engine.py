@@ -471,7 +471,7 @@ class _Run:
                 self.state.x, self.state.r, newcomers.r, self.box, cfg.periodic,
                 np.full(batch.count, tolerance), batch.attempts, self.rng,
                 f"packing.protocol[{index}].insert.{cfg.type_names[batch.type]}.count",
-                cfg.neighbour.grid, cfg.neighbour.level_ratio)
+                cfg.neighbour.grid, cfg.neighbour.level_ratio, batch.region)
             self.state.extend(newcomers)
             inserted[cfg.type_names[batch.type]] = batch.count
             log.info("stage %s: inserted %d %s", stage.name, batch.count,

@@ -15,7 +15,7 @@ from . import _stage_kernels, neighbours
 
 
 def place(fixed_x, fixed_r, radius, box, periodic, tolerance, attempts, rng, key, grid,
-          level_ratio):
+          level_ratio, region=((0.0, 1.0),) * 3):
     """Positions for spheres of radii ``radius`` among the fixed spheres, in rounds.
 
     Parameters
@@ -36,6 +36,8 @@ def place(fixed_x, fixed_r, radius, box, periodic, tolerance, attempts, rng, key
         Config key named in the error (the batch's ``count``).
     grid, level_ratio
         Neighbour grid settings.
+    region : sequence of 3 (lo, hi)
+        Per axis, the slab of the box (fractions of its edge) the centres are drawn in.
 
     Returns
     -------
@@ -48,11 +50,13 @@ def place(fixed_x, fixed_r, radius, box, periodic, tolerance, attempts, rng, key
         If a sphere does not fit on a wall axis, or spheres are left after ``attempts``.
     """
     k = radius.size
-    low = np.where(periodic[None, :], 0.0, radius[:, None])
-    span = np.where(periodic[None, :], box[None, :], box[None, :] - 2.0 * radius[:, None])
+    slab = np.asarray(region, dtype=float) * box[:, None]  # (3, 2) µm
+    margin = np.where(periodic[None, :], 0.0, radius[:, None])  # from each wall
+    low = np.maximum(slab[:, 0][None, :], margin)
+    span = np.minimum(slab[:, 1][None, :], box[None, :] - margin) - low
     if np.any(span < 0):
-        raise ConfigError(key, k, f"spheres narrower than the box between its walls "
-                                  f"(largest radius {radius.max():.4g} µm)")
+        raise ConfigError(key, k, f"spheres narrower than the box between its walls, within "
+                                  f"the insert region (largest radius {radius.max():.4g} µm)")
     out = np.empty((k, 3))
     pending = np.arange(k)
     x_all, r_all = np.asarray(fixed_x, dtype=float), np.asarray(fixed_r, dtype=float)

@@ -51,7 +51,8 @@ def test_protocol_keys_resolve_per_type():
     cfg = PackingConfig.from_mapping(with_changes(walls=["z"], protocol=[
         {"name": "frame", "until": "settled", "gravity": [0, 0, -0.5],
          "gravity_types": ["grains"]},
-        {"name": "clog", "insert": {"fines": {"count": 60, "tolerance": 0.1}},
+        {"name": "clog", "insert": {"fines": {"count": 60, "tolerance": 0.1,
+                                              "region": {"z": [0.5, 1.0]}}},
          "freeze": ["grains"], "attach_to": {"fines": ["grains"]}},
         {"name": "more", "insert": ["fines"],
          "compaction": {"mode": "box", "target_solid_fraction": 0.4, "axes": ["z"]}}]))
@@ -61,6 +62,7 @@ def test_protocol_keys_resolve_per_type():
                                                                                        True)
     assert clog.mobile == (False, True) and clog.gravity_types == (True, True)
     assert clog.attach_to == ((False, False), (True, False))
+    assert clog.insert[0].region == ((0.0, 1.0), (0.0, 1.0), (0.5, 1.0))
     assert frame.attach_to == ((False, False), (False, False))
     assert [(b.type, b.count, b.tolerance) for b in clog.insert] == [(1, 60, 0.1)]
     assert [(b.type, b.count, b.tolerance) for b in more.insert] == [(1, 40, None)]
@@ -117,6 +119,12 @@ def test_walls_by_axis_name():
      "packing.protocol[1].insert.fines.count", "only one insert batch"),
     ({"protocol": [{"name": "a"}, {"name": "b", "insert": ["grains", "fines"]}]},
      "packing.protocol[0].insert", "at least one sphere present"),
+    ({"protocol": [{"insert": {"fines": {"region": {"z": [0.5, 0.2]}}}}]},
+     "packing.protocol[0].insert.fines.region.z", "0 <= lo < hi <= 1"),
+    ({"protocol": [{"insert": {"fines": {"region": {"w": [0, 1]}}}}]},
+     "packing.protocol[0].insert.fines.region.w", "allowed keys"),
+    ({"protocol": [{"insert": {"fines": {"region": {"x": [0, 2]}}}}]},
+     "packing.protocol[0].insert.fines.region.x", "0 <= lo < hi <= 1"),
     ({"protocol": [{"insert": {"fines": {"attempts": 0}}}]},
      "packing.protocol[0].insert.fines.attempts", ">= 1"),
     ({"protocol": [{"compaction": {"mode": "radii"}}]},

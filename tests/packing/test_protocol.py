@@ -139,6 +139,17 @@ def test_placement_respects_tolerance_and_walls(rng):
     assert np.all(x[:, 2] >= radius) and np.all(x[:, 2] <= box[2] - radius)
 
 
+def test_placement_in_a_region(rng):
+    box, periodic = np.array([20.0, 20.0, 40.0]), np.array([True, True, False])
+    radius = np.full(100, 0.8)
+    region = ((0.0, 1.0), (0.25, 0.5), (0.75, 1.0))
+    x = insertion.place(np.zeros((0, 3)), np.zeros(0), radius, box, periodic,
+                        np.zeros(100), 50, rng, "k", "hierarchical", 2.0, region)
+    assert np.all((x[:, 1] >= 5.0) & (x[:, 1] <= 10.0))
+    assert np.all((x[:, 2] >= 30.0) & (x[:, 2] <= 40.0 - 0.8))  # the lid still counts
+    assert x[:, 0].max() - x[:, 0].min() > 15.0
+
+
 def test_placement_that_cannot_fit_names_the_count(rng):
     box, periodic = np.array([10.0, 10.0, 10.0]), np.array([True, True, True])
     with pytest.raises(ConfigError, match=r"insert\.fines\.count: got 500.*placed after 5 "
