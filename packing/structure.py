@@ -29,13 +29,14 @@ size-aware hierarchical grid :func:`packing.neighbours.build`.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass
 from math import comb
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from pipeline_common import ConfigError
+from pipeline_common import ConfigError, atomic_path
 
 from .io import Packing
 from .neighbours import build as build_neighbours
@@ -711,6 +712,7 @@ def structure_report(packing: Packing, *, baseline_types=None, seed=0, tolerance
     """
     if baseline_types is None:
         baseline_types = default_baseline_types(packing)
+    _types_mask(packing, baseline_types, "baseline_types")  # names the key on a bad type
     if not (np.isscalar(near_contact) and near_contact >= 0):
         raise ConfigError("near_contact", near_contact, "a non-negative number (own radii)")
     baseline = uncorrelated_placement(packing, baseline_types, np.random.default_rng(seed))
@@ -830,5 +832,47 @@ def plot_structure(report: dict, path, pair: str | None = None, profile_axis: st
     plot_coordination(axes[1, 0], report)
     plot_profile(axes[1, 1], report, profile_axis)
     fig.suptitle(f"structure vs uncorrelated baseline (re-placed: {report['baseline_types']})")
-    fig.savefig(path, dpi=dpi)
+    fig.savefig(path, dpi=dpi, format="png")
     plt.close(fig)
+
+
+# --------------------------------------------------------------------------- command line
+def main(argv=None) -> int:
+    """``python -m packing.structure PACKING.h5 --json OUT.json [--png OUT.png] ...``: the
+    report's scalars (with the packing file's hash and the package versions) as JSON, and
+    optionally the four-panel figure."""
+    import argparse
+
+    from pipeline_common import file_sha256, versions, write_json_atomic
+
+    from .io import read
+
+    parser = argparse.ArgumentParser(prog="python -m packing.structure",
+                                     description=main.__doc__)
+    parser.add_argument("packing", help="packing.h5 (or a checkpoint)")
+    parser.add_argument("--json", required=True, help="output: the report's scalars")
+    parser.add_argument("--png", help="output: plot_structure figure")
+    parser.add_argument("--baseline-types", nargs="+", help="types re-placed for the baseline "
+                        "(default: all but the type of largest mean radius)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the baseline placement")
+    parser.add_argument("--tolerance", type=float, default=0.0, help="contact tolerance (σ)")
+    parser.add_argument("--near-contact", type=float, default=0.1,
+                        help="gap in own radii counted as at a surface")
+    args = parser.parse_args(argv)
+    try:
+        packing = read(args.packing)
+        report = structure_report(packing, baseline_types=args.baseline_types, seed=args.seed,
+                                  tolerance=args.tolerance, near_contact=args.near_contact)
+    except (ConfigError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    write_json_atomic({"source": str(args.packing), "source_sha256": file_sha256(args.packing),
+                       "versions": versions(), "report": report_scalars(report)}, args.json)
+    if args.png:
+        with atomic_path(args.png) as tmp:
+            plot_structure(report, tmp)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

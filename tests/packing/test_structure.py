@@ -251,3 +251,22 @@ def test_bad_arguments_name_what_is_allowed(rng):
     walled = random_packing(rng, FLOOR_AND_LID, box=(40.0, 40.0, 16.0))
     with pytest.raises(ConfigError, match="r_max.*farther than it from every wall"):
         S.radial_distribution(walled, 0, 1, r_max=8.0)
+
+
+def test_command_line_writes_the_report_and_the_figure(tmp_path, rng, capsys):
+    from packing import write
+
+    p = random_packing(rng, PERIODIC)
+    write(p, tmp_path / "p.h5")
+    out = tmp_path / "report.json"
+    assert S.main([str(tmp_path / "p.h5"), "--json", str(out), "--png",
+                   str(tmp_path / "s.png"), "--seed", "4"]) == 0
+    written = json.loads(out.read_text())
+    assert written["report"]["baseline_types"] == "fines" and written["report"]["seed"] == 4
+    assert written["report"]["n"] == p.n and written["versions"]["numpy"]
+    assert written["report"]["near_contact_fraction.fines.grains"] == pytest.approx(
+        S.nearest_surface_distance(p, "fines", "grains").fraction_within(0.1))
+    assert (tmp_path / "s.png").stat().st_size > 10_000
+    assert S.main([str(tmp_path / "p.h5"), "--json", str(out), "--baseline-types", "sand"]) == 2
+    assert "error: baseline_types: got 'sand'; allowed: a type name ['grains', 'fines']" in \
+        capsys.readouterr().err
