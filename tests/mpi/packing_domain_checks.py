@@ -121,22 +121,26 @@ def check_balance(report):
     x, r, typ, box, periodic = naive.polydisperse(11, [True, True, False], n_fines=12000,
                                                   box=(36.0, 36.0, 72.0), sediment=True)
     partition, owned = distribute(x, r, typ, box, "blocks")
-    result = {}
-    for name in ("count", "work"):
-        if name == "work":
-            partition = domain.balance(COMM, owned["x"], weight, box)
-            owned = domain.migrate(COMM, partition.owner(owned["x"]), owned)
+
+    def measured(partition, owned):
         local = domain.localize(COMM, partition, owned["x"], owned["r"], owned["typ"], box,
                                 periodic, naive.SKIN)
         weight = domain.work(local.nlist, local.n_owned)
-        result[f"imbalance_by_{name}_partition"] = domain.imbalance(COMM, float(weight.sum()))
+        return domain.imbalance(COMM, float(weight.sum())), weight
+
+    by_count, weight = measured(partition, owned)
+    partition = domain.balance(COMM, owned["x"], weight, box)
+    owned = domain.migrate(COMM, partition.owner(owned["x"]), owned)
+    by_work, _ = measured(partition, owned)
+    result = {"imbalance_by_count_partition": by_count, "imbalance_by_work_partition": by_work}
     result["sub_box_z"] = [partition.lo[:, 2].tolist(), partition.hi[:, 2].tolist()]
     if RANK == 0:
         report["balance"] = result
 
 
 def check_migration(report):
-    """Every per-sphere array moves with its sphere, twice (to a partition and back)."""
+    """Every per-sphere array moves with its sphere, twice (to the partition by count, then
+    to one by another weight)."""
     x, r, typ, box, periodic = naive.polydisperse(3, [True, True, True], n_fines=3000)
     rng = np.random.default_rng(5)
     state = {"v": rng.normal(size=(r.size, 3)), "frozen": rng.random(r.size) < 0.3,

@@ -35,7 +35,7 @@ class OneProcessHoldsAll:
 
 # --------------------------------------------------------------------------- in-process
 @pytest.mark.parametrize("n_ranks", [1, 2, 3, 5, 8])
-def test_bisection_owner_is_the_sub_box_holding_the_centre(rng, n_ranks):
+def test_bisection_owner_is_the_sub_box_holding_the_centre(n_ranks):
     x, r, typ, box, periodic = naive.polydisperse(1, [True, True, False], n_fines=2000)
     partition = domain.balance(OneProcessHoldsAll(n_ranks), x, np.ones(r.size), box)
     owner = partition.owner(x)
