@@ -581,8 +581,14 @@ def build_local(halo: Halo, x_local: np.ndarray, r_local: np.ndarray, box, perio
     :func:`select_ghosts`); the ghosts keep no partners, so :func:`packing._kernels.forces`
     computes nothing for them (their outputs are to be ignored).
     """
-    nlist = neighbours.build(x_local, r_local, box, periodic, skin, grid, ratio)
     n = halo.n_owned
+    if x_local.shape[0] == 0:  # a rank may own nothing (more ranks than dense regions)
+        empty = np.zeros(0, dtype=np.int64)
+        return neighbours.NeighbourList(start=np.zeros(1, dtype=np.int64),
+                                        nbr=np.zeros(0, dtype=np.int32),
+                                        x_build=np.zeros((0, 3)), r_build=np.zeros(0),
+                                        skin=float(skin), n_levels=0, own_counts=empty)
+    nlist = neighbours.build(x_local, r_local, box, periodic, skin, grid, ratio)
     start = nlist.start.copy()
     start[n + 1:] = start[n]
     return dataclasses.replace(nlist, start=start, nbr=nlist.nbr[:start[n]])

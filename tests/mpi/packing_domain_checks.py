@@ -166,6 +166,29 @@ def check_migration(report):
             "dtypes_kept": all(moved[k].dtype == reference[k].dtype for k in names)}
 
 
+def check_empty_ranks(report):
+    """All spheres in one corner: the other ranks own nothing and still take part."""
+    x, r, typ, box, periodic = naive.polydisperse(9, [True, True, True], n_fines=40,
+                                                  n_large=0, box=36.0)
+    x *= 0.1
+    partition = domain.balance(COMM, np.zeros((0, 3)), np.zeros(0), box)  # no weight: halves
+    start = scatter(r.size, "strided")
+    owned = domain.migrate(COMM, partition.owner(x[start]),
+                           {"x": x[start], "r": r[start], "typ": typ[start], "ids": start})
+    local = domain.localize(COMM, partition, owned["x"], owned["r"], owned["typ"], box,
+                            periodic, naive.SKIN)
+    f = serial_forces(local.x, local.r, local.typ, box, periodic, local.nlist)[0]
+    owned_counts = np.array(COMM.allgather(local.n_owned))
+    gathered = gather_by_id(owned["ids"], f[:local.n_owned])
+    if RANK == 0:
+        reference = serial_forces(x, r, typ, box, periodic,
+                                  neighbours.build(x, r, box, periodic, naive.SKIN))[0]
+        report["empty_ranks"] = {
+            "owned": owned_counts.tolist(),
+            "force_rel_error": float(np.max(np.abs(gathered[1] - reference))
+                                     / np.max(np.abs(reference)))}
+
+
 def damped_parameters(r):
     inv_mass = 1.0 / r ** 3
     omega = np.sqrt(naive.STIFFNESS.max() * 2.0 * r.min() * inv_mass.max())
@@ -265,6 +288,7 @@ def main():
         check_forces(periodic, report)
     check_balance(report)
     check_migration(report)
+    check_empty_ranks(report)
     check_steps(report, args.steps)
     if RANK == 0:
         Path(args.out).write_text(json.dumps(report, indent=1))

@@ -206,6 +206,13 @@ def test_migration_keeps_every_sphere_and_its_state(report):
 
 
 @pytest.mark.mpi
+def test_ranks_that_own_nothing_take_part(report):
+    got = report["empty_ranks"]
+    assert got["owned"].count(0) == report["ranks"] - 1 and sum(got["owned"]) == 40
+    assert got["force_rel_error"] < 1e-12
+
+
+@pytest.mark.mpi
 def test_balance_by_pairs_levels_a_sedimented_pile(report):
     got = report["balance"]
     assert got["imbalance_by_work_partition"] < 1.05, got
