@@ -137,6 +137,22 @@ def test_build_local_empties_the_ghost_rows():
     assert np.all(nlist.start[301:] == full.start[300]) and nlist.nbr.size == full.start[300]
 
 
+def test_rebuild_test_and_step_totals_on_one_rank():
+    x, r, typ, box, periodic = naive.polydisperse(8, [True, True, True], n_fines=300)
+    nlist = neighbours.build(x, r, box, periodic, naive.SKIN)
+    comm = MPI.COMM_SELF
+    assert not domain.needs_rebuild(comm, nlist, r.size, 0.2 * naive.SKIN)
+    assert domain.needs_rebuild(comm, nlist, r.size, 0.6 * naive.SKIN)
+    grown = r.copy()
+    grown[7] += 0.4 * naive.SKIN  # growth counts as movement
+    assert domain.needs_rebuild(comm, nlist, r.size, 0.2 * naive.SKIN, grown)
+    converged = np.arange(r.size) % 3 == 0
+    max_sigma = np.where(converged, -0.1, 0.05)
+    totals = domain.step_totals(comm, converged, max_sigma, 2.5, 0.125)
+    assert totals == domain.StepTotals(n_converged=int(converged.sum()), n_spheres=r.size,
+                                       max_overlap=0.05, kinetic_energy=2.5, max_shift=0.125)
+
+
 # --------------------------------------------------------------------------- under MPI
 def _launch(n_ranks, *args, timeout):
     if not MPIEXEC.exists():
