@@ -342,7 +342,7 @@ class CompactionConfig:
 
 
 _STAGE_KEYS = ("name", "sigma_max", "k", "gravity", "gravity_types", "mobile", "freeze",
-               "insert", "compaction", "attach_to")
+               "insert", "compaction", "attach_to", "types")
 
 
 @dataclass(frozen=True)
@@ -509,6 +509,18 @@ def _region(key, value):
             raise ConfigError(f"{key}.{axis}", span, "[lo, hi] with 0 <= lo < hi <= 1")
         region[axis] = (lo, hi)
     return tuple(region.values())
+
+
+def _check_present(index, value, present_types):
+    """The optional stage key ``types`` (SPEC §6) must name exactly the types present."""
+    if value is None:
+        return
+    if not isinstance(value, (list, tuple)) or sorted(map(str, value)) != sorted(
+            set(present_types)) or len(value) != len(set(present_types)):
+        raise ConfigError(f"packing.protocol[{index}].types", value,
+                          f"the types present in this stage, {sorted(set(present_types))} "
+                          "(presence follows insert: a type named in some stage's insert is "
+                          "absent before that stage; this key only checks it)")
 
 
 def _resolve_insert_counts(batches_per_stage, types, counts):
@@ -758,12 +770,15 @@ class PackingConfig:
         inserts = _resolve_insert_counts(batches, types, counts)
         inserted_types = {b.type for stage_inserts in inserts for b in stage_inserts}
         present = sum(int(c) for t, c in enumerate(counts) if t not in inserted_types)
+        present_types = [t.name for i, t in enumerate(types) if i not in inserted_types]
         for i, stage_inserts in enumerate(inserts):
             present += sum(b.count for b in stage_inserts)
+            present_types += [types[b.type].name for b in stage_inserts]
             if present == 0:
                 raise ConfigError(f"packing.protocol[{i}].insert", protocol_list[i].get("insert"),
                                   "at least one sphere present in every stage (insert a "
                                   "type here or in an earlier stage)")
+            _check_present(i, protocol_list[i].get("types"), present_types)
         protocol = tuple(dataclasses.replace(stage, insert=insert)
                          for stage, insert in zip(protocol, inserts))
         return dataclasses.replace(cfg, protocol=protocol)

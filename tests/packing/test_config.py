@@ -72,6 +72,15 @@ def test_protocol_keys_resolve_per_type():
     assert again == cfg
 
 
+def test_spec_example_protocol_is_valid():
+    """SPEC §6 spells presence with ``types`` and frozen types with ``freeze``."""
+    cfg = PackingConfig.from_mapping(with_changes(protocol=[
+        {"name": "framework", "types": ["grains"], "until": "converged", "max_steps": 20000},
+        {"name": "clogging", "insert": ["fines"], "freeze": ["grains"],
+         "until": "converged"}]))
+    assert cfg.protocol[1].insert[0].count == 100 and cfg.protocol[1].mobile == (False, True)
+
+
 def test_walls_by_axis_name():
     assert PackingConfig.from_mapping(with_changes(walls=["z"])).walls == (False, False, True)
 
@@ -125,6 +134,9 @@ def test_walls_by_axis_name():
      "packing.protocol[0].insert.fines.region.w", "allowed keys"),
     ({"protocol": [{"insert": {"fines": {"region": {"x": [0, 2]}}}}]},
      "packing.protocol[0].insert.fines.region.x", "0 <= lo < hi <= 1"),
+    ({"protocol": [{"name": "a", "types": ["grains", "fines"]},
+                   {"name": "b", "insert": ["fines"]}]},
+     "packing.protocol[0].types", "the types present in this stage, ['grains']"),
     ({"protocol": [{"insert": {"fines": {"attempts": 0}}}]},
      "packing.protocol[0].insert.fines.attempts", ">= 1"),
     ({"protocol": [{"compaction": {"mode": "radii"}}]},
