@@ -18,8 +18,9 @@ import yaml
 
 from .conftest import REPO, env
 
-# checkpoints within the tiny study's runs (packer: ~2000 steps, LBM at h = 1: ~500 steps)
-STUDY_CHANGES = {"packing": {"checkpoint_every": 500}, "lbm": {"checkpoint_every": 100}}
+# checkpoints within the tiny study's runs (packer: ~2600 steps in about 1 s once compiled,
+# LBM at h = 1: ~500 steps in about a minute)
+STUDY_CHANGES = {"packing": {"checkpoint_every": 100}, "lbm": {"checkpoint_every": 100}}
 
 TINY = REPO / ".test" / "config.yaml"
 COMMAND = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"), "--cores", "2"]
@@ -52,7 +53,7 @@ def _kill_when(proc, marker, delay):
     while not marker.exists():
         assert proc.poll() is None, f"snakemake ended before {marker} appeared"
         assert time.monotonic() - t0 < 900, f"{marker} did not appear"
-        time.sleep(0.05)
+        time.sleep(0.01)
     time.sleep(delay)
     assert proc.poll() is None, "snakemake ended before the kill"
     os.killpg(proc.pid, signal.SIGKILL)  # snakemake and every job in its session
@@ -162,8 +163,9 @@ def test_snakemake_killed_during_analysis_reuses_its_finished_measures(tmp_path,
         assert f"measure={measure}, reused=1" in log
     _assert_equal_results(reference, run)
     a, b = (json.loads((f / "results/tiny/base/h1/analysis.json").read_text()) for f in (reference, run))
-    assert {k: v for k, v in a.items() if not k.startswith("seconds_")} == \
-           {k: v for k, v in b.items() if not k.startswith("seconds_")}
+    # (the image files' hashes differ: their attributes hold absolute paths)
+    assert {k: v for k, v in a.items() if not k.startswith("seconds_") and k != "image_sha256"} == \
+           {k: v for k, v in b.items() if not k.startswith("seconds_") and k != "image_sha256"}
     _nothing_left(run)
 
 
@@ -172,7 +174,7 @@ def test_snakemake_killed_during_packing_resumes_the_packer(tmp_path, reference)
     run = _study(tmp_path / "killed")
     checkpoint = run / "checkpoints" / "tiny" / "base" / "pack" / "checkpoint.h5"
     _kill_when(_start(run, "results/tiny/base/packing.h5"), checkpoint,
-               np.random.default_rng(5).uniform(0.0, 1.0))
+               np.random.default_rng(5).uniform(0.0, 0.2))
     assert not (run / "results/tiny/base/packing.h5").exists()
     again = _run(run)
     assert again.returncode == 0, again.stderr[-4000:]
