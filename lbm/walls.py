@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline_common import ConfigError
+from pipeline_common import ConfigError, check_memory
 
 from voxelize import _kernels as voxelize_kernels
 from voxelize.grid import sphere_images, validate_spheres
@@ -38,6 +38,8 @@ from . import _kernels
 from .lattice import OPPOSITE
 
 BOUNCE_BACKS = ("halfway", "cli", "bouzidi")
+#: Bytes held per wall link while setting up and running (indices, coefficients, saved value).
+LINK_BYTES = 96
 
 
 def needs_second_node(scheme: str, distance: np.ndarray) -> np.ndarray:
@@ -131,7 +133,10 @@ def wall_links(domain, scheme: str, distance_of) -> WallLinks:
         ``distance_of(cells, directions)`` → wall distances, for stored cell indices
         and velocity indices q (towards the wall); NaN where unknown.
     """
-    population, cell = np.nonzero(domain.upstream[1:] < 0)
+    behind_wall = domain.upstream[1:] < 0
+    check_memory(np.count_nonzero(behind_wall) * LINK_BYTES, "interpolated bounce-back links",
+                 "use bounce_back: halfway, fewer voxels or more MPI ranks")
+    population, cell = np.nonzero(behind_wall)
     population = population + 1
     order = np.lexsort((population, cell))
     cell, population = cell[order].astype(np.int64), population[order].astype(np.int64)
