@@ -207,14 +207,20 @@ def run_example(example, args) -> dict:
     section = yaml.safe_load(config_path.read_text())["packing"]
     scale = args.scales.get(example, args.scales.get("*", 1.0))
     section = scaled_section(section, scale)
-    start = time.perf_counter()
-    p = packing.run(section)
-    pack_seconds = time.perf_counter() - start
-    try:
-        packing.write(p, args.out / f"{example}.h5")
-        packing_file = str(args.out / f"{example}.h5")
-    except TypeError as exc:  # a run record the packer could not serialise: say so, go on
-        packing_file = f"not written: {exc}"
+    packing_file, record = args.out / f"{example}.h5", args.out / f"{example}.json"
+    reused = args.reuse and packing_file.exists()
+    if reused:  # metrics and figure again from an earlier run's packing
+        p = packing.read(packing_file)
+        pack_seconds = (json.loads(record.read_text()).get("pack_seconds")
+                        if record.exists() else None)
+    else:
+        start = time.perf_counter()
+        p = packing.run(section)
+        pack_seconds = round(time.perf_counter() - start, 2)
+        try:
+            packing.write(p, packing_file)
+        except TypeError as exc:  # a run record the packer could not serialise: say so
+            packing_file = f"not written: {exc}"
     # sedimentation and compaction: the baseline is every sphere placed uniformly;
     # clogging and multiscale: the fines uniformly in the pore space of the same grains
     baseline_types = (list(p.type_names) if example in ("sedimentation", "compaction")
@@ -225,15 +231,17 @@ def run_example(example, args) -> dict:
     image = args.img / f"protocol_{example}.png"
     figure(example, p, report, image)
     run = p.config.get("run", {})
-    return {"example": example, "config": str(config_path),
+    result = {"example": example, "config": str(config_path), "reused": reused,
             "scale": scale, "n": p.n, "box": [float(b) for b in p.box],
-            "steps": p.steps, "converged": p.converged, "packing_file": packing_file,
+            "steps": p.steps, "converged": p.converged, "packing_file": str(packing_file),
             "stages": [{k: s.get(k) for k in ("name", "steps", "termination")}
                        for s in run.get("stages", [])],
-            "pack_seconds": round(pack_seconds, 2), "metric_seconds": round(metric_seconds, 2),
+            "pack_seconds": pack_seconds, "metric_seconds": round(metric_seconds, 2),
             "figure": str(image.relative_to(REPO)) if image.is_relative_to(REPO) else str(image),
             "figure_bytes": image.stat().st_size,
             "metrics": structure.report_scalars(report)}
+    write_json_atomic(result, record)  # each example's record as soon as it is done
+    return result
 
 
 def main(argv=None) -> int:
@@ -244,6 +252,8 @@ def main(argv=None) -> int:
     parser.add_argument("--scale", nargs="+", default=["1"], metavar="[EXAMPLE=]S",
                         help="multiply sphere counts and box volume by S (default 1: as "
                              "shipped); EXAMPLE=S for one example, a plain S for the others")
+    parser.add_argument("--reuse", action="store_true",
+                        help="take OUT/<example>.h5 of an earlier run instead of packing again")
     parser.add_argument("--seed", type=int, default=0, help="seed of the baseline placement")
     parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "out" / "protocols")
     parser.add_argument("--img", type=Path, default=REPO / "docs" / "img")
