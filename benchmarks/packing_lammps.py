@@ -38,7 +38,7 @@ def config(n, steps, phi=0.60):
 
 def write_lammps_inputs(cfg, steps, folder: Path, dt: float, cap: float):
     pc = packing.PackingConfig.from_mapping(cfg)
-    state = engine.initial_state(pc, np.random.default_rng(pc.seed))
+    state, _ = engine.initial_state(pc, np.random.default_rng(pc.seed))  # nothing inserted
     side = pc.box[0]
     density = 1.0 / (4 / 3 * np.pi)  # mass 1, as our "area" rule gives for r = 1
     with open(folder / "spheres.data", "w") as fh:
