@@ -30,6 +30,8 @@ from pathlib import Path
 
 import psutil  # a dependency of Snakemake
 
+from pipeline_common import write_json_atomic
+
 DEFAULT_LOCK_DIR = Path(".snakemake") / "locks"
 OWNER_PREFIX = "owner-"
 
@@ -65,9 +67,7 @@ def record_owner(lock_dir, lock_files) -> Path | None:
     record = lock_dir / f"{OWNER_PREFIX}{socket.gethostname()}-{pid}.json"
     owner = {"host": socket.gethostname(), "pid": pid, "started": _start_time(pid),
              "lock_files": names, "command": " ".join(sys.argv)}
-    partial = record.with_name(f".{record.name}.partial")
-    partial.write_text(json.dumps(owner, indent=2) + "\n")
-    os.replace(partial, record)
+    write_json_atomic(owner, record)
     return record
 
 
