@@ -9,8 +9,8 @@ remaining time at that (early, most expensive) rate × ``--step-allowance``; if 
 clock still runs out, the progress recorder stops the run and what it had recorded is
 reported (``"termination": "wall_time"``). Every progress line also goes to
 ``--progress-log`` (JSON lines), so even a killed run leaves its converged fraction over
-time. Prints JSON: steps, wall time, s per sphere-step, peak RSS, max overlap, solid
-fraction, rattlers, converged fraction over time. Usage::
+time (``--plot IMAGE`` draws it). Prints JSON: steps, wall time, s per sphere-step, peak RSS,
+max overlap, solid fraction, rattlers, converged fraction over time. Usage::
 
     NUMBA_NUM_THREADS=2 nohup python benchmarks/packing_million.py --minutes 38 \\
         > benchmarks/out/packing_million.json 2> benchmarks/out/packing_million.err &
@@ -60,6 +60,23 @@ class ProgressRecorder:
         pass
 
 
+def plot_progress(log_path: Path, image: Path):
+    """Converged fraction against wall time from a progress log (a figure for the docs)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    records = [json.loads(line) for line in log_path.read_text().splitlines() if line]
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=100)
+    ax.plot([r["wall_s"] / 60 for r in records], [r["converged"] for r in records], "-")
+    ax.set_xlabel("wall time since start (min), shared 2-core machine")
+    ax.set_ylabel("converged fraction")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.set_title("10⁶ spheres, radii 1–100 µm", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(image)
+
+
 def million_config(n, phi, skin, max_steps, until="converged"):
     return config(n, phi, max_steps, skin=skin, max_displacement=CAP / skin,
                   attraction_range=1.0, until=until)
@@ -77,7 +94,11 @@ def main():
     ap.add_argument("--log-interval", type=float, default=20.0)
     ap.add_argument("--progress-log", type=Path,
                     default=Path("benchmarks/out/packing_million_progress.jsonl"))
+    ap.add_argument("--plot", type=Path, help="only plot --progress-log to this image")
     args = ap.parse_args()
+    if args.plot:
+        plot_progress(args.progress_log, args.plot)
+        return
     t0 = time.perf_counter()
     deadline = t0 + 60.0 * args.minutes
     packing.run(million_config(12000, args.phi, args.skin, 2, "max_steps"))  # compile
