@@ -787,11 +787,11 @@ def plot_coordination(ax, report: dict) -> None:
     baseline (dashed)."""
     top = int(max(report["coordination.total"].max(), report["baseline.coordination.total"].max()))
     edges = np.arange(-0.5, top + 1.5)
-    for colour, (t, name) in enumerate(_present_types(report)):
+    for t, name in _present_types(report):  # type t in C(t + 1), as in the slices
         for prefix, linestyle, label in (("", "-", "packing"), ("baseline.", "--", "baseline")):
             total = report[f"{prefix}coordination.total"][report[f"{prefix}type"] == t]
             ax.hist(total, bins=edges, histtype="step", lw=1.4, density=True,
-                    color=f"C{colour}", linestyle=linestyle,
+                    color=f"C{t + 1}", linestyle=linestyle,
                     label=f"{name}, {label}: mean {total.mean():.2f}")
     ax.set_xlabel(f"contacts per sphere (σ > {-report['tolerance'] or 0.0:g}, walls included)")
     ax.set_ylabel("fraction of the type's spheres")
