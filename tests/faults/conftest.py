@@ -25,10 +25,10 @@ def run_cli(*args, timeout=120, **extra_env):
                           timeout=timeout, env=env(**extra_env), cwd=REPO)
 
 
-def start(*args, cwd=REPO, **popen):
+def start(*args, cwd=REPO, extra_env=None, **popen):
     """``python ARGS`` started in a session of its own (so that :func:`kill` gets all of it)."""
     popen = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, **popen}
-    return subprocess.Popen([sys.executable, *map(str, args)], env=env(), cwd=cwd,
+    return subprocess.Popen([sys.executable, *map(str, args)], env=env(**(extra_env or {})), cwd=cwd,
                             start_new_session=True, **popen)
 
 

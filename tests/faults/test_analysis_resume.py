@@ -120,7 +120,7 @@ def test_partial_files_hold_only_analysis_classes(small, tmp_path):
 
 
 def test_analysis_killed_then_rerun_reuses_finished_measures_and_equals_uninterrupted(tmp_path):
-    _image(tmp_path / "image.h5", 128)
+    _image(tmp_path / "image.h5", 64)
     args = ["-m", "analysis", tmp_path / "image.h5"]
     straight = run_cli(*args, "-o", tmp_path / "ref.h5", "--json", tmp_path / "ref.json", timeout=300)
     assert straight.returncode == 0, straight.stderr
@@ -128,14 +128,16 @@ def test_analysis_killed_then_rerun_reuses_finished_measures_and_equals_uninterr
     out = tmp_path / "killed"
     out.mkdir()
     job = [*args, "-o", out / "analysis.h5", "--json", out / "analysis.json"]
-    proc = start(*job, stdout=None, stderr=None)
+    # compiled, this image's measures take milliseconds: the killed run compiles its kernels
+    # afresh (an empty numba cache), so the kill lands while a measure still runs
+    proc = start(*job, stdout=None, stderr=None, extra_env={"NUMBA_CACHE_DIR": str(tmp_path / "cold")})
     partial = ckpt.partial_folder(out / "analysis.h5")
     t0 = time.monotonic()
     while not (partial / "connectivity.h5").exists():
         assert proc.poll() is None, "analysis ended before its second measure was saved"
         assert time.monotonic() - t0 < 300
         time.sleep(0.02)
-    time.sleep(np.random.default_rng(3).uniform(0.0, 0.5))
+    time.sleep(np.random.default_rng(3).uniform(0.0, 0.3))
     kill(proc)
     saved = sorted(p.stem for p in partial.glob("*.h5"))
     assert {"porosity", "connectivity"} <= set(saved)

@@ -43,6 +43,7 @@ def _same_result(path, inputs):
         assert got[key] == reference[key], key
 
 
+@pytest.mark.slow  # fast representatives: the refusal below, and test_kill's LBM kill
 def test_killed_job_resumes_from_its_checkpoint_and_leaves_nothing(tmp_path, inputs, checkpoint):
     job = _lbm_job(inputs, checkpoint, tmp_path / "p.json")
     proc = start(*job)

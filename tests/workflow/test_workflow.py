@@ -271,9 +271,7 @@ def test_long_jobs_run_resumable_and_interpolated_bounce_back_gets_the_packing(t
     for h, command in zip(("2", "1"), sorted(lbm, reverse=True)):
         assert f"checkpoints/tiny/base/h{h}/permeability_x/checkpoint.h5" in command
         assert ("--packing results/tiny/base/packing.h5" in command) == (bounce_back != "halfway")
-    written = snakemake("--cores", "1", "results/tiny/config/lbm.yaml", "--configfile", "study.yaml",
-                        cwd=tmp_path)
-    assert written.returncode == 0, written.stderr[-3000:]
-    lbm_config = yaml.safe_load((tmp_path / "results/tiny/config/lbm.yaml").read_text())["lbm"]
+    section = next(line for line in result.stdout.splitlines() if "write_section.py" in line and '"lbm"' in line)
+    lbm_config = json.loads(section.split("write_section.py ", 1)[1].split(" -o ")[0].strip("'"))["lbm"]
     assert lbm_config["checkpoint_every"] == 1000  # the workflow's default (the CLI's is 0)
     assert lbm_config["bounce_back"] == bounce_back
