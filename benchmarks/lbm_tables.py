@@ -15,7 +15,19 @@ def _load(name):
     return json.loads(path.read_text())
 
 
+def _renamed(run):
+    """Runs written before the interpolated walls: ``ours`` was halfway, lbmpy NoSlip."""
+    names = {"ours": "halfway", "lbmpy": "lbmpy_noslip"}
+    out = dict(run)
+    for old, new in names.items():
+        for prefix in ("k_", "error_", "steps_"):
+            if prefix + old in run:
+                out[prefix + new] = run[prefix + old]
+    return out
+
+
 def sphere_array(d):
+    d = dict(d, runs=[_renamed(r) for r in d["runs"]])
     schemes = [("halfway", "ours halfway"), ("cli", "ours CLI"), ("bouzidi", "ours Bouzidi"),
                ("lbmpy_noslip", "lbmpy NoSlip"), ("lbmpy_bouzidi", "lbmpy Bouzidi")]
     present = [(key, name) for key, name in schemes if any(f"k_{key}" in r for r in d["runs"])]
@@ -78,11 +90,21 @@ def walls_convergence(d):
               + f" | {r['observed_order']:.2f} |")
 
 
+def _runs_logged(name):
+    """The per-run JSON lines a sphere-array benchmark logs to stderr (``<name>.log``), for
+    a run stopped before it printed its summary."""
+    path = OUT / f"{name}.log"
+    lines = path.read_text().splitlines() if path.exists() else []
+    return dict(runs=[json.loads(line) for line in lines if line.startswith("{")])
+
+
 def main():
     for path in sorted(OUT.glob("lbm_sphere_array*.json")):
         data = _load(path.stem)
-        if data is not None:
-            print(f"\n### {path.stem}\n")
+        partial = data is None
+        data = _runs_logged(path.stem) if partial else data
+        if data["runs"]:
+            print(f"\n### {path.stem}" + (" (stopped early: the runs logged so far)" if partial else "") + "\n")
             sphere_array(data)
     for name, table in (("lbm_walls_convergence", walls_convergence), ("lbm_throughput", throughput),
                         ("lbm_porosity", porosity), ("lbm_berea", berea), ("lbm_precision", precision)):
