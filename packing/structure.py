@@ -452,11 +452,11 @@ def rattler_fraction(packing: Packing, tolerance=0.0, min_contacts=1, types=None
     does; ``min_contacts=4`` is the mechanical definition (fewer than d + 1 contacts in 3-D).
     ``coordination`` reuses an earlier :func:`coordination_numbers` result.
     """
-    if coordination is None:
-        coordination = coordination_numbers(packing, tolerance)
     if not isinstance(min_contacts, (int, np.integer)) or min_contacts < 1:
         raise ConfigError("min_contacts", min_contacts, "an integer of at least 1")
     chosen = _types_mask(packing, types, "types")
+    if coordination is None:
+        coordination = coordination_numbers(packing, tolerance)
     if not chosen.any():
         return float("nan")
     return float(np.mean(coordination.total[chosen] < min_contacts))
@@ -644,27 +644,29 @@ def _metrics(packing: Packing, tolerance, near_contact, gap_edges, rdf_bins, r_m
             arrays[f"scaled_gap.{pair}"] = near.scaled_gap
             if b < a:
                 continue
-            by_distance = radial_distribution(packing, a, b, bins=rdf_bins, r_max=r_max)
-            by_gap = radial_distribution(packing, a, b, variable="gap",
-                                         bins=_fitting_gap_edges(packing, a, b, gap_edges))
-            for variable, rdf in (("distance", by_distance), ("gap", by_gap)):
+            rdfs = {"distance": radial_distribution(packing, a, b, bins=rdf_bins, r_max=r_max)}
+            fitting = _fitting_gap_edges(packing, a, b, gap_edges)
+            if fitting.size >= 2:  # else the box is too small for this pair's gap shells
+                rdfs["gap"] = radial_distribution(packing, a, b, variable="gap", bins=fitting)
+                at_contact = fitting[1:] <= near_contact
+                scalars[f"contact_g.{pair}"] = float(rdfs["gap"].counts[at_contact].sum()
+                                                     / rdfs["gap"].expected[at_contact].sum())
+            for variable, rdf in rdfs.items():
                 arrays[f"rdf_{variable}.{pair}.edges"] = rdf.edges
                 arrays[f"rdf_{variable}.{pair}.g"] = rdf.g
-            at_contact = by_gap.edges[1:] <= near_contact
-            scalars[f"contact_g.{pair}"] = float(by_gap.counts[at_contact].sum()
-                                                 / by_gap.expected[at_contact].sum())
     return scalars, arrays
 
 
 def _fitting_gap_edges(packing: Packing, a, b, edges):
-    """The leading ``edges`` whose gap shell fits the minimum image on periodic axes."""
+    """The leading ``edges`` whose gap shells fit: at most half the shortest periodic edge
+    (minimum image) and a quarter of the shortest walled edge (reference spheres remain)."""
+    box = np.asarray(packing.box, dtype=float)
     periodic = np.asarray(packing.periodic, dtype=bool)
-    if not periodic.any():
-        return edges
+    reach = min(np.concatenate([0.5 * box[periodic], 0.25 * box[~periodic]]))
     ra = packing.radius[packing.type == a].max()
     rb = packing.radius[packing.type == b].max()
-    half = 0.5 * float(np.min(np.asarray(packing.box)[periodic]))
-    return edges[edges <= (half - ra - rb) / min(ra, rb)]
+    edges = np.asarray(edges, dtype=float)
+    return edges[edges <= (reach - ra - rb) / min(ra, rb)]
 
 
 def default_baseline_types(packing: Packing) -> list:
@@ -812,7 +814,8 @@ def plot_profile(ax, report: dict, axis: str) -> None:
 
 def plot_structure(report: dict, path, pair: str | None = None, profile_axis: str = "z",
                    dpi=100) -> None:
-    """Write a PNG of four panels, each beside the baseline: the gap RDF and the
+    """Write a PNG of four panels, each beside the baseline: the gap RDF (the distance RDF
+    where the box is too small for gap shells) and the
     nearest-surface gap distribution of ``pair`` (default: the first of two different
     types, else the only type with itself), the contact histogram and a profile."""
     import matplotlib
@@ -825,9 +828,10 @@ def plot_structure(report: dict, path, pair: str | None = None, profile_axis: st
                        key=lambda name: report[f"mean_radius.{name}"])
         pair = f"{names[0]}.{names[-1]}"
     a, b = pair.split(".")
-    rdf_pair = pair if f"rdf_gap.{pair}.g" in report else f"{b}.{a}"
+    rdf_pair = pair if f"rdf_distance.{pair}.g" in report else f"{b}.{a}"
+    variable = "gap" if f"rdf_gap.{rdf_pair}.g" in report else "distance"
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5), constrained_layout=True)
-    plot_rdf(axes[0, 0], report, rdf_pair, "gap")
+    plot_rdf(axes[0, 0], report, rdf_pair, variable)
     plot_gap_distribution(axes[0, 1], report, pair)
     plot_coordination(axes[1, 0], report)
     plot_profile(axes[1, 1], report, profile_axis)

@@ -224,6 +224,15 @@ def test_report_shows_attached_fines_above_the_baseline(tmp_path, rng):
     assert path.stat().st_size > 10_000
 
 
+def test_report_between_close_walls_skips_gap_shells_that_do_not_fit(tmp_path, rng):
+    p = random_packing(rng, FLOOR_AND_LID, box=(40.0, 40.0, 16.0))
+    report = S.structure_report(p, profile_bins=8, rdf_bins=10)
+    assert "rdf_gap.grains.grains.g" not in report and "contact_g.grains.grains" not in report
+    assert "rdf_distance.grains.grains.g" in report and "rdf_gap.fines.fines.g" in report
+    S.plot_structure(report, tmp_path / "walls.png", profile_axis="z")
+    assert (tmp_path / "walls.png").stat().st_size > 10_000
+
+
 # --------------------------------------------------------------------------- errors
 def test_bad_arguments_name_what_is_allowed(rng):
     p = random_packing(rng, PERIODIC)
