@@ -1,4 +1,5 @@
-"""Numba kernels of the protocol stages (gravity, insertion); plain arrays and scalars only.
+"""Numba kernels of the protocol stages (gravity, insertion, random search directions);
+plain arrays and scalars only.
 
 Conventions as in :mod:`packing._kernels`: positions ``x`` (N, 3) f8, radii ``r`` (N,) f8,
 types ``typ`` (N,) i4, full CSR neighbour lists ``start`` (N+1,) i8 / ``nbr`` (P,) i4.
@@ -7,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
 from ._kernels import _min_image
@@ -90,3 +92,47 @@ def require_partner_types(x, r, typ, start, nbr, box, periodic, needs_t, contact
         if converged[i]:
             n_converged += 1
     return n_converged
+
+
+@njit(cache=True, inline="always")
+def _splitmix64(z):
+    """One step of the splitmix64 generator (Steele, Lea & Flood 2014) as a hash of ``z``."""
+    z = z + np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True, inline="always")
+def _unit_interval(z):
+    """A uniform double in (0, 1] from the top 53 bits of ``z``."""
+    return (float(z >> np.uint64(11)) + 1.0) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True)
+def search_directions(ids, seed, step, out):
+    """Uniform random unit vectors, one per sphere, keyed by (``seed``, ``ids[k]``, ``step``).
+
+    A counter-based draw: a splitmix64 hash of the three numbers gives four uniforms, two
+    Box–Muller pairs give three normal components, normalised. The direction of a sphere
+    at a step does not depend on which other spheres draw or on which rank holds it.
+    Writes ``out`` (K, 3).
+    """
+    base = _splitmix64(_splitmix64(np.uint64(seed)) ^ np.uint64(step))
+    for k in range(ids.shape[0]):
+        z = _splitmix64(base ^ np.uint64(ids[k]))
+        norm = 0.0
+        normals = np.empty(4)
+        for pair in range(2):
+            z = _splitmix64(z)
+            u1 = _unit_interval(z)
+            z = _splitmix64(z)
+            u2 = _unit_interval(z)
+            radius = math.sqrt(-2.0 * math.log(u1))
+            normals[2 * pair] = radius * math.cos(2.0 * math.pi * u2)
+            normals[2 * pair + 1] = radius * math.sin(2.0 * math.pi * u2)
+        for a in range(3):
+            norm += normals[a] * normals[a]
+        norm = math.sqrt(norm)
+        for a in range(3):
+            out[k, a] = normals[a] / norm

@@ -6,12 +6,20 @@ YAML or JSON. Progress lines (step, converged fraction, max overlap, rate, ETA) 
 and, with ``--log``, to the log file with the stage summaries. ``--checkpoint`` writes
 checkpoints (each stage end and every ``checkpoint_every`` steps); ``--resume`` continues from
 one (both may name the same file).
+
+Under MPI: ``mpiexec -n R python -m mpi4py -m packing CONFIG -o OUT.h5 ...`` runs the packing
+domain-decomposed over ``MPI.COMM_WORLD``; only rank 0 prints, logs and writes. An error of
+the config or the input ends every rank with status 2; an uncaught exception on one rank
+ends the job through ``python -m mpi4py`` (``MPI_Abort``) instead of leaving the others
+waiting.
 """
 from __future__ import annotations
 
 import argparse
 import logging
 import sys
+
+from mpi4py import MPI
 
 from pipeline_common import ConfigError, InputFileError, ResourceError
 
@@ -34,19 +42,24 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
+    comm = MPI.COMM_WORLD
+    root = comm.Get_rank() == 0
     logger = logging.getLogger("packing")
-    logger.setLevel(logging.INFO)
-    if args.log:
+    logger.setLevel(logging.INFO if root else logging.WARNING)
+    if args.log and root:
         handler = logging.FileHandler(args.log, mode="w")
         handler.setFormatter(logging.Formatter("%(asctime)s %(message)s"))
         logger.addHandler(handler)
     try:
         cfg = load(args.config)
-        result = run(cfg, checkpoint=args.checkpoint, resume=args.resume,
+        result = run(cfg, comm, checkpoint=args.checkpoint, resume=args.resume,
                      progress_stream=sys.stderr, log_interval=args.interval)
-    except (ConfigError, InputFileError, ResourceError, NotImplementedError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (ConfigError, InputFileError, ResourceError) as exc:
+        if root:
+            print(f"error: {exc}", file=sys.stderr)
         return 2
+    if not root:
+        return 0
     write(result, args.output)
     summary = result.config["run"]
     line = (f"wrote {args.output}: {result.n} spheres, {result.steps} steps, "

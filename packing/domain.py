@@ -574,12 +574,14 @@ def select_ghosts(comm, x: np.ndarray, r: np.ndarray, partition: Partition, box,
 
 # --------------------------------------------------------------------------- local lists
 def build_local(halo: Halo, x_local: np.ndarray, r_local: np.ndarray, box, periodic,
-                skin: float, grid: str = "hierarchical", ratio: float = 2.0):
+                skin: float, grid: str = "hierarchical", ratio: float = 2.0,
+                capacity_hint: np.ndarray | None = None):
     """Verlet list over owned + ghost spheres with the ghosts' rows emptied.
 
     The owned spheres' rows hold exactly their serial partners (every partner is local:
     :func:`select_ghosts`); the ghosts keep no partners, so :func:`packing._kernels.forces`
-    computes nothing for them (their outputs are to be ignored).
+    computes nothing for them (their outputs are to be ignored). ``capacity_hint`` (local
+    length) is passed to :func:`packing.neighbours.build`.
     """
     n = halo.n_owned
     if x_local.shape[0] == 0:  # a rank may own nothing (more ranks than dense regions)
@@ -588,7 +590,8 @@ def build_local(halo: Halo, x_local: np.ndarray, r_local: np.ndarray, box, perio
                                         nbr=np.zeros(0, dtype=np.int32),
                                         x_build=np.zeros((0, 3)), r_build=np.zeros(0),
                                         skin=float(skin), n_levels=0, own_counts=empty)
-    nlist = neighbours.build(x_local, r_local, box, periodic, skin, grid, ratio)
+    nlist = neighbours.build(x_local, r_local, box, periodic, skin, grid, ratio,
+                             capacity_hint=capacity_hint)
     start = nlist.start.copy()
     start[n + 1:] = start[n]
     return dataclasses.replace(nlist, start=start, nbr=nlist.nbr[:start[n]])
@@ -622,12 +625,16 @@ class LocalSpheres:
 
 def localize(comm, partition: Partition, x: np.ndarray, r: np.ndarray, typ: np.ndarray, box,
              periodic, skin: float, grid: str = "hierarchical", ratio: float = 2.0,
-             cells: int | None = None) -> LocalSpheres:
+             cells: int | None = None, capacity_hint: np.ndarray | None = None
+             ) -> LocalSpheres:
     """Halo, local arrays and Verlet list for the owned spheres ``x, r, typ`` (collective):
-    :func:`select_ghosts`, :meth:`Halo.extend` and :func:`build_local` in one call."""
+    :func:`select_ghosts`, :meth:`Halo.extend` and :func:`build_local` in one call.
+    ``capacity_hint`` (per owned sphere, e.g. the previous list's ``own_counts``) is
+    extended to the ghosts by their owners' values."""
     halo = select_ghosts(comm, x, r, partition, box, periodic, skin, cells)
     x_local, r_local = halo.extend(x), halo.extend(r)
-    nlist = build_local(halo, x_local, r_local, box, periodic, skin, grid, ratio)
+    hint = None if capacity_hint is None else halo.extend(capacity_hint)
+    nlist = build_local(halo, x_local, r_local, box, periodic, skin, grid, ratio, hint)
     return LocalSpheres(halo=halo, x=x_local, r=r_local, typ=halo.extend(typ), nlist=nlist)
 
 
@@ -666,3 +673,57 @@ def needs_rebuild(comm, nlist: neighbours.NeighbourList, n_owned: int, max_shift
     value = np.array([max_shift + growth])
     comm.Allreduce(MPI.IN_PLACE, value, op=MPI.MAX)
     return bool(value[0] > 0.5 * nlist.skin)
+
+
+def total(comm, *values) -> np.ndarray:
+    """The sums over all ranks of ``values`` (floats; one ``Allreduce``)."""
+    out = np.array(values, dtype=float)
+    comm.Allreduce(MPI.IN_PLACE, out, op=MPI.SUM)
+    return out
+
+
+def largest(comm, *values) -> np.ndarray:
+    """The maxima over all ranks of ``values`` (floats; one ``Allreduce``)."""
+    out = np.array(values, dtype=float)
+    comm.Allreduce(MPI.IN_PLACE, out, op=MPI.MAX)
+    return out
+
+
+# --------------------------------------------------------------------------- gather, scatter
+def gather_rows(comm, values: np.ndarray, root: int = 0):
+    """Every rank's rows of ``values`` concatenated in rank order on ``root`` (collective).
+
+    Returns
+    -------
+    (ndarray or None, ndarray (R,) int64)
+        The rows (``None`` on the other ranks) and the rows per rank (on every rank).
+    """
+    values = np.ascontiguousarray(values)
+    counts = np.empty(comm.Get_size(), dtype=np.int64)
+    comm.Allgather(np.array([values.shape[0]], dtype=np.int64), counts)
+    datatype = from_numpy_dtype(values.dtype)
+    row = int(np.prod(values.shape[1:], dtype=np.int64))
+    out, receive = None, None
+    if comm.Get_rank() == root:
+        out = np.empty((int(counts.sum()),) + values.shape[1:], dtype=values.dtype)
+        displs = np.concatenate([[0], np.cumsum(counts * row)[:-1]])
+        receive = [out, (counts * row, displs), datatype]
+    comm.Gatherv([values, datatype], receive, root=root)
+    return out, counts
+
+
+def scatter_rows(comm, values: np.ndarray | None, counts, root: int = 0) -> np.ndarray:
+    """The inverse of :func:`gather_rows`: rank b gets rows ``counts[:b].sum()`` up to
+    ``counts[:b + 1].sum()`` of ``values`` (given on ``root`` only; collective)."""
+    layout = (values.dtype.str, values.shape[1:]) if comm.Get_rank() == root else None
+    dtype, trailing = comm.bcast(layout, root=root)
+    counts = np.asarray(counts, dtype=np.int64)
+    datatype = from_numpy_dtype(np.dtype(dtype))
+    row = int(np.prod(trailing, dtype=np.int64))
+    out = np.empty((int(counts[comm.Get_rank()]),) + tuple(trailing), dtype=dtype)
+    send = None
+    if comm.Get_rank() == root:
+        displs = np.concatenate([[0], np.cumsum(counts * row)[:-1]])
+        send = [np.ascontiguousarray(values), (counts * row, displs), datatype]
+    comm.Scatterv(send, [out, datatype], root=root)
+    return out

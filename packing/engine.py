@@ -5,6 +5,13 @@
 freezing, history, checkpoints); the per-step work is numba kernels
 (:func:`packing._kernels.forces`, :func:`packing._stage_kernels.add_gravity` and
 :func:`packing._kernels.kick_drift`) over Verlet lists from :mod:`packing.neighbours`.
+
+Every run goes through the MPI domain layer :mod:`packing.domain` (with ``MPI.COMM_SELF``
+when no communicator is given): each rank integrates the spheres it owns, with ghost copies
+of its neighbours' spheres refreshed every step; every decision (rebuilds, termination,
+compaction) comes from global reductions, so all ranks take the same steps. Between
+stages, and for checkpoints and the output, the spheres are gathered on rank 0, which
+alone inserts, writes and returns the packing.
 """
 from __future__ import annotations
 
@@ -16,11 +23,12 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from mpi4py import MPI
 from scipy import stats
 
 from pipeline_common import ConfigError, InputFileError, ProgressLine, check_memory
 
-from . import _kernels, _stage_kernels, insertion, neighbours
+from . import _kernels, _stage_kernels, domain, insertion, neighbours
 from .config import MASS_RULES, PackingConfig, StageConfig, load
 from .io import Packing, read_checkpoint, write_checkpoint
 
@@ -33,8 +41,15 @@ SORT_EVERY = 8
 HISTORY_FIELDS = ("step", "converged_fraction", "max_overlap", "kinetic_energy",
                   "solid_fraction", "rattlers", "frozen", "rebuilds")
 
-#: Verlet-list arrays stored in a checkpoint (the rest of the list is scalars).
+#: Verlet-list arrays stored in a checkpoint, per rank (the rest of the list is scalars).
 NLIST_ARRAYS = ("start", "nbr", "x_build", "r_build", "own_counts")
+#: Halo arrays stored in a checkpoint, per rank.
+HALO_ARRAYS = ("send_index", "send_counts", "recv_counts", "source")
+#: The partition's arrays (the same on every rank).
+PARTITION_ARRAYS = ("axis", "cut", "left", "right", "lo", "hi")
+
+#: Rebalance the domains at a list build once the ranks' work (max / mean) exceeds this.
+REBALANCE_AT = 1.05
 
 
 @dataclass
@@ -61,10 +76,15 @@ class State:
         """Every per-sphere array, by field name."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
+    def assign(self, arrays: dict) -> None:
+        """Replace the per-sphere arrays by ``arrays`` (name -> array)."""
+        for name, values in arrays.items():
+            setattr(self, name, values)
+
     def permute(self, order: np.ndarray) -> None:
         """Reorder every per-sphere array by ``order`` (``ids`` keeps the original index)."""
-        for name, values in self.arrays().items():
-            setattr(self, name, np.ascontiguousarray(values[order]))
+        self.assign({name: np.ascontiguousarray(values[order])
+                     for name, values in self.arrays().items()})
 
     def take(self, index: np.ndarray) -> "State":
         """A new state holding the spheres ``index`` (indices or a mask)."""
@@ -145,18 +165,19 @@ def solid_fraction(r: np.ndarray, box: np.ndarray) -> float:
 
 class _Stage:
     """Runs one protocol stage on a :class:`State` (and the run's box, changed in place by
-    box compaction).
+    box compaction), on the spheres this rank owns.
 
-    ``on_step(stage)`` is called after every step, once the forces of the new positions are
-    known: the run writes its checkpoints there.
+    ``state`` holds this rank's spheres (any of them at the start: the first list build
+    sends each to its owner); the stage keeps it distributed. ``on_step(stage)`` is called
+    after every step, once the forces of the new positions are known: the run writes its
+    checkpoints there.
     """
 
     def __init__(self, cfg: PackingConfig, index: int, state: State, box: np.ndarray,
-                 skin: float, rng: np.random.Generator, progress_stream, log_interval: float,
-                 on_step):
+                 skin: float, comm, progress_stream, log_interval: float, on_step):
         stage = cfg.protocol[index]
         self.cfg, self.index, self.stage, self.state = cfg, index, stage, state
-        self.box, self.skin, self.rng, self.on_step = box, skin, rng, on_step
+        self.box, self.skin, self.comm, self.on_step = box, skin, comm, on_step
         p = stage.params
         self.sigma_max_t = np.array(stage.sigma_max, dtype=float)
         self.k_t = np.array(stage.k, dtype=float)
@@ -171,24 +192,44 @@ class _Stage:
         self.law = _kernels.FORCE_LAWS.index(p.force_law)
         self.attraction = p.attraction_range if p.attraction_range is not None else skin
         self.cap = p.max_displacement * skin
+        self.n_total = int(domain.total(comm, state.r.size)[0])
+        neg_r_min, inv_mass_max = domain.largest(comm, -np.min(state.r, initial=np.inf),
+                                                 np.max(state.inv_mass, initial=0.0))
         # stiffness scale k·ℓ_min against the smallest mass sets the fastest contact frequency
-        k_ell = float(self.k_t.max()) * 2.0 * float(state.r.min())
-        m_min = float(1.0 / state.inv_mass.max())
+        k_ell = float(self.k_t.max()) * 2.0 * float(-neg_r_min)
+        m_min = float(1.0 / inv_mass_max)
         omega = np.sqrt(k_ell / m_min)
         self.dt = p.dt if p.dt is not None else 0.1 / omega
         self.damping = p.damping if p.damping is not None else 0.5 * omega
         self.volume = float(np.prod(self.box))
         self.progress = ProgressLine(f"packing[{stage.name}]", total=p.max_steps,
-                                     interval=log_interval, logger=log, stream=progress_stream)
+                                     interval=log_interval, logger=log,
+                                     stream=progress_stream if comm.Get_rank() == 0 else None)
         self.history = {name: [] for name in HISTORY_FIELDS}
         self.rebuilds = 0
-        self.nlist = None
+        self.partition = self.local = self.nlist = None
+        self.local_kinetic = 0.0
         self.compaction = stage.compaction
         self.compacted = self.compaction is None
         self.scale_since_build = 1.0
         self.step, self.best, self.best_step, self.kinetic = 0, -1.0, 0, 0.0
+        self.first_step = 0
         if self.compaction is not None:
             self.check_compaction_target()
+
+    # ----------------------------------------------------------------- global values
+    def solid_fraction(self) -> float:
+        """Nominal solid fraction of all ranks' spheres (:func:`solid_fraction`)."""
+        return float(domain.total(self.comm, np.sum(self.state.r ** 3))[0]
+                     * 4.0 / 3.0 * np.pi / np.prod(self.box))
+
+    def r_max(self) -> float:
+        """The largest radius on any rank."""
+        return float(domain.largest(self.comm, np.max(self.state.r, initial=0.0))[0])
+
+    def grid_levels(self) -> int:
+        """Grid levels of the current lists (the most on any rank)."""
+        return int(domain.largest(self.comm, self.nlist.n_levels)[0])
 
     # ----------------------------------------------------------------- set-up helpers
     def settle_reference(self) -> float:
@@ -201,61 +242,105 @@ class _Stage:
 
     def check_compaction_target(self):
         """Refuse a compaction whose final box or radii break the minimum-image rule."""
-        c, s = self.compaction, self.state
-        ratio = c.target_solid_fraction / solid_fraction(s.r, self.box)
+        c = self.compaction
+        ratio = c.target_solid_fraction / self.solid_fraction()
         key = f"packing.protocol[{self.index}].compaction.target_solid_fraction"
+        r_max = self.r_max()
         if c.mode == "radii":
-            check_box(self.box, self.periodic, float(s.r.max()) * max(ratio, 1.0) ** (1 / 3),
+            check_box(self.box, self.periodic, r_max * max(ratio, 1.0) ** (1 / 3),
                       self.skin, key, c.target_solid_fraction)
         else:
             axes = np.asarray(c.axes)
             final = np.where(axes, self.box * min(1.0 / ratio, 1.0) ** (1 / axes.sum()),
                              self.box)
-            check_box(final, self.periodic, float(s.r.max()), self.skin, key,
-                      c.target_solid_fraction)
+            check_box(final, self.periodic, r_max, self.skin, key, c.target_solid_fraction)
 
     # ----------------------------------------------------------------- per step
+    def rebalance_needed(self) -> bool:
+        """Whether the ranks' work (Verlet partners + 1 per owned sphere) is out of balance
+        (collective; at the stage start, before any list, always)."""
+        if self.local is None:
+            return True
+        weight = domain.work(self.local.nlist, self.state.r.size)
+        return domain.imbalance(self.comm, float(weight.sum())) > REBALANCE_AT
+
     def rebuild(self):
-        """Build the Verlet list; every ``SORT_EVERY`` builds first sort the spheres by cell,
-        so that neighbours stay close in memory."""
-        s, nb = self.state, self.cfg.neighbour
-        hint = None if self.nlist is None else self.nlist.own_counts
-        if self.rebuilds % SORT_EVERY == 0:
+        """Rebalance the domains if needed, send every sphere to its owner, and build the
+        halo and the local Verlet list; every ``SORT_EVERY`` builds first sort the owned
+        spheres by cell, so that neighbours stay close in memory (collective)."""
+        s, nb, comm = self.state, self.cfg.neighbour, self.comm
+        n = s.r.size
+        carried = s.arrays()
+        if self.local is not None:
+            carried["capacity_hint"] = self.local.nlist.own_counts[:n]
+        if self.rebalance_needed():
+            weight = np.ones(n) if self.local is None else domain.work(self.local.nlist, n)
+            self.partition = domain.balance(comm, s.x, weight, self.box)
+        moved = domain.migrate(comm, self.partition.owner(s.x), carried, order_by=None)
+        hint = moved.pop("capacity_hint", None)
+        s.assign(moved)
+        if self.rebuilds % SORT_EVERY == 0 and s.r.size:
             order = neighbours.spatial_order(s.x, s.r, self.box, self.periodic, self.skin,
                                              nb.grid, nb.level_ratio)
             s.permute(order)
             hint = None if hint is None else hint[order]
-        self.nlist = neighbours.build(s.x, s.r, self.box, self.periodic, self.skin, nb.grid,
-                                      nb.level_ratio, capacity_hint=hint)
+        self.local = domain.localize(comm, self.partition, s.x, s.r, s.typ, self.box,
+                                     self.periodic, self.skin, nb.grid, nb.level_ratio,
+                                     capacity_hint=hint)
+        self.attach_local()
         self.rebuilds += 1
         self.scale_since_build = 1.0
         self.update_moving()
 
+    def attach_local(self):
+        """Make the state's positions, radii and force outputs views of the owned rows of
+        the local arrays (owned + ghosts) that the kernels work on."""
+        s, local = self.state, self.local
+        n, n_local = s.r.size, local.x.shape[0]
+        self.nlist = local.nlist
+        self.forces_out = (np.zeros((n_local, 3)), np.zeros(n_local),
+                           np.zeros(n_local, dtype=np.bool_), np.zeros(n_local, dtype=np.bool_))
+        for out, owned in zip(self.forces_out, (s.f, s.max_sigma, s.converged, s.force_free)):
+            out[:n] = owned
+        s.f, s.max_sigma, s.converged, s.force_free = (out[:n] for out in self.forces_out)
+        s.x, s.r = local.x[:n], local.r[:n]
+        self.needs_direction = np.zeros(n, dtype=np.bool_)
+
     def compute_forces(self):
         """Forces (window, walls, gravity), overlaps and convergence flags (with the stage's
-        ``attach_to`` requirement) at the current positions."""
-        s, p, nl = self.state, self.stage.params, self.nlist
-        self.n_converged, self.max_overlap = _kernels.forces(
-            s.x, s.r, s.typ, self.sigma_max_t, self.k_t, self.require_contact_t, nl.start,
-            nl.nbr, self.box, self.periodic, self.law, self.attraction, p.contact_tolerance,
-            p.window_push, s.f, s.max_sigma, s.converged, s.force_free)
+        ``attach_to`` requirement) at the current positions; global totals (collective)."""
+        s, p, nl, local = self.state, self.stage.params, self.nlist, self.local
+        f, max_sigma, converged, force_free = self.forces_out
+        _kernels.forces(local.x, local.r, local.typ, self.sigma_max_t, self.k_t,
+                        self.require_contact_t, nl.start, nl.nbr, self.box, self.periodic,
+                        self.law, self.attraction, p.contact_tolerance, p.window_push, f,
+                        max_sigma, converged, force_free)
         if self.has_attach:
-            self.n_converged = _stage_kernels.require_partner_types(
-                s.x, s.r, s.typ, nl.start, nl.nbr, self.box, self.periodic, self.attach_t,
-                p.contact_tolerance, s.converged)
+            _stage_kernels.require_partner_types(
+                local.x, local.r, local.typ, nl.start, nl.nbr, self.box, self.periodic,
+                self.attach_t, p.contact_tolerance, converged)
         if self.has_gravity:
             _stage_kernels.add_gravity(s.f, s.inv_mass, s.typ, self.gravity_t, self.gravity,
                                        s.force_free)
+        totals = domain.step_totals(self.comm, s.converged, s.max_sigma, self.local_kinetic,
+                                    0.0)
+        self.n_converged, self.max_overlap = totals.n_converged, totals.max_overlap
+        self.kinetic = totals.kinetic_energy
 
     def update_moving(self):
-        """Which spheres the integrator moves: mobile types, not frozen."""
+        """Which spheres the integrator moves: mobile types, not frozen (collective: the
+        moving mass is global)."""
         s = self.state
         moving = self.mobile_t[s.typ] & ~s.frozen
         self.moving = moving.view(np.uint8)
-        self.moving_mass = float(np.sum(1.0 / s.inv_mass[moving]))
+        self.moving_mass = float(domain.total(self.comm, np.sum(1.0 / s.inv_mass[moving]))[0])
 
     def apply_aids(self):
-        """Random search forces, radius changes and freezing, from this step's state."""
+        """Random search forces, radius changes and freezing, from this step's state.
+
+        Fresh search directions are drawn by sphere id and global step
+        (:func:`packing._stage_kernels.search_directions`), so they do not depend on the
+        number of ranks."""
         s, p = self.state, self.stage.params
         # an idle sphere's terminal speed (force / (m γ)) = random_force × cap per step
         force_per_mass = p.random_force * self.cap / self.dt * self.damping
@@ -264,9 +349,11 @@ class _Stage:
                                        self.needs_direction)
         if needing:
             fresh = np.flatnonzero(self.needs_direction)
-            direction = self.rng.normal(size=(fresh.size, 3))
-            s.search_dir[fresh] = direction / np.linalg.norm(direction, axis=1, keepdims=True)
-            s.f[fresh] += (force_per_mass / s.inv_mass[fresh])[:, None] * s.search_dir[fresh]
+            direction = np.empty((fresh.size, 3))
+            _stage_kernels.search_directions(s.ids[fresh], self.cfg.seed,
+                                             self.first_step + self.step, direction)
+            s.search_dir[fresh] = direction
+            s.f[fresh] += (force_per_mass / s.inv_mass[fresh])[:, None] * direction
         if p.radius_rate > 0:
             unconverged = (s.stuck > p.radius_patience) & self.moving.view(bool)
             grow = unconverged & (s.max_sigma <= 0)
@@ -288,15 +375,16 @@ class _Stage:
             np.clip(x[:, axis], 0.0, self.box[axis], out=x[:, axis])
 
     def compact(self) -> float:
-        """One compaction step toward the target solid fraction.
+        """One compaction step toward the target solid fraction (collective).
 
         Returns the affine displacement bound (µm) since the last list build that the
         rebuild test must add: a box shrink by the cumulative factor S moves a pair at the
         interaction range 2 r_max + skin closer by (1 − S)(2 r_max + skin), half of it
-        charged to each sphere.
+        charged to each sphere. The ghosts' new positions and radii arrive with the next
+        halo update.
         """
         c, s = self.compaction, self.state
-        phi = solid_fraction(s.r, self.box)
+        phi = self.solid_fraction()
         if c.mode == "radii":
             factor = min(1.0 + c.rate, (c.target_solid_fraction / phi) ** (1 / 3))
             if factor > 1.0:
@@ -311,14 +399,15 @@ class _Stage:
                 self.box[axes] *= factor
                 s.x[:, axes] *= factor
                 self.nlist.x_build[:, axes] *= factor
+                self.partition = self.partition.scaled(np.where(axes, factor, 1.0))
                 self.scale_since_build *= factor
                 self.volume = float(np.prod(self.box))
             self.compacted = bool(factor > 1.0 - c.rate)
-            shift = 0.5 * (1.0 - self.scale_since_build) * (2.0 * float(s.r.max()) + self.skin)
+            shift = 0.5 * (1.0 - self.scale_since_build) * (2.0 * self.r_max() + self.skin)
         if self.compacted:  # the termination rule starts now
             self.best, self.best_step = -1.0, self.step + 1
             log.info("stage %s reached solid fraction %.4f after %d steps", self.stage.name,
-                     solid_fraction(s.r, self.box), self.step + 1)
+                     self.solid_fraction(), self.step + 1)
         return shift
 
     def rms_step(self) -> float:
@@ -328,20 +417,25 @@ class _Stage:
         return float(np.sqrt(2.0 * self.kinetic / self.moving_mass)) * self.dt
 
     def record(self, step):
+        """Append the step's global diagnostics to the history (collective)."""
         s = self.state
-        values = (step, self.n_converged / s.r.size, self.max_overlap, self.kinetic,
-                  solid_fraction(s.r, self.box),
-                  int(np.count_nonzero(s.max_sigma <= -self.stage.params.contact_tolerance)),
-                  int(np.count_nonzero(s.frozen)), self.rebuilds)
+        volume, rattlers, frozen = domain.total(
+            self.comm, np.sum(s.r ** 3),
+            np.count_nonzero(s.max_sigma <= -self.stage.params.contact_tolerance),
+            np.count_nonzero(s.frozen))
+        values = (step, self.n_converged / self.n_total, self.max_overlap, self.kinetic,
+                  float(volume * 4.0 / 3.0 * np.pi / np.prod(self.box)), int(rattlers),
+                  int(frozen), self.rebuilds)
         for name, value in zip(HISTORY_FIELDS, values):
             self.history[name].append(value)
 
     def terminated(self) -> str | None:
-        """The reason to stop now under the stage's rule, or None."""
-        s, p = self.state, self.stage.params
+        """The reason to stop now under the stage's rule, or None (the same on every rank:
+        it reads global values only)."""
+        p = self.stage.params
         if self.compacted and p.until == "converged":
-            fraction = self.n_converged / s.r.size
-            if self.n_converged == s.r.size:
+            fraction = self.n_converged / self.n_total
+            if self.n_converged == self.n_total:
                 return "converged"
             if fraction > self.best + p.stagnation_tolerance:
                 self.best, self.best_step = fraction, self.step
@@ -360,34 +454,41 @@ class _Stage:
         ``resumed``: the state, list and counters were restored (:meth:`restore`) at the
         point where ``on_step`` saw them; go on from there."""
         s, p = self.state, self.stage.params
-        self.needs_direction = np.zeros(s.r.size, dtype=np.bool_)
+        self.first_step = first_step
         if not resumed:
             self.rebuild()
+            if self.rebalance_needed():  # the first list's work, not the sphere count
+                self.rebuild()
             self.compute_forces()
         changes_radii = p.radius_rate > 0 or (self.compaction is not None
                                               and self.compaction.mode == "radii")
         while True:
             if self.step % p.history_every == 0:
                 self.record(first_step + self.step)
-                self.progress.update(self.step, converged=self.n_converged / s.r.size,
+                self.progress.update(self.step, converged=self.n_converged / self.n_total,
                                      max_overlap=self.max_overlap)
             reason = self.terminated()
             if reason is not None:
                 break
             self.apply_aids()
-            max_shift, self.kinetic = _kernels.kick_drift(
+            n = s.r.size
+            max_shift, self.local_kinetic = _kernels.kick_drift(
                 s.x, s.v, s.f, s.inv_mass, self.moving, self.dt, self.damping, self.cap,
-                self.box, self.periodic, self.nlist.x_build)
+                self.box, self.periodic, self.nlist.x_build[:n])
             self.keep_inside_walls()
             affine = 0.0 if self.compacted else self.compact()
+            self.local.halo.update(self.local.x)
+            if changes_radii:
+                self.local.halo.update(self.local.r)
             self.step += 1
-            if self.nlist.needs_rebuild(max_shift + affine, s.r if changes_radii else None):
+            if domain.needs_rebuild(self.comm, self.nlist, n, max_shift + affine,
+                                    s.r if changes_radii else None):
                 self.rebuild()
             self.compute_forces()
             self.on_step(self)
         if self.history["step"][-1] != first_step + self.step:
             self.record(first_step + self.step)
-        self.progress.update(self.step, force=True, converged=self.n_converged / s.r.size,
+        self.progress.update(self.step, force=True, converged=self.n_converged / self.n_total,
                              max_overlap=self.max_overlap)
         log.info("stage %s ended after %d steps: %s", self.stage.name, self.step, reason)
         return self.step, reason
@@ -397,19 +498,36 @@ class _Stage:
                 "max_overlap", "dt", "damping", "compacted", "scale_since_build", "volume")
 
     def counters(self) -> dict:
-        """Everything besides the state and the list that :meth:`run` needs to go on."""
+        """Everything besides the state, the list and the halo that :meth:`run` needs to go
+        on (the same on every rank)."""
         out = {name: getattr(self, name) for name in self.COUNTERS}
         out["history"] = self.history
-        out["n_levels"] = self.nlist.n_levels
         return out
 
-    def restore(self, counters: dict, nlist_arrays: dict) -> None:
-        """Take up a run at the point :meth:`counters` and the list arrays were saved."""
+    def local_arrays(self) -> dict:
+        """This rank's list and halo (``nlist/*``, ``halo/*``, ``n_levels``), for a
+        checkpoint."""
+        out = {f"nlist/{k}": getattr(self.nlist, k) for k in NLIST_ARRAYS}
+        out.update({f"halo/{k}": getattr(self.local.halo, k) for k in HALO_ARRAYS})
+        out["n_levels"] = np.array([self.nlist.n_levels])
+        return out
+
+    def restore(self, counters: dict, local_arrays: dict, partition: dict) -> None:
+        """Take up a run at the point :meth:`counters`, :meth:`local_arrays` and the
+        partition were saved (collective)."""
+        s = self.state
         for name in self.COUNTERS:
             setattr(self, name, counters[name])
         self.history = {name: list(values) for name, values in counters["history"].items()}
-        self.nlist = neighbours.NeighbourList(skin=self.skin, n_levels=counters["n_levels"],
-                                              **nlist_arrays)
+        self.partition = domain.Partition(**partition)
+        halo = domain.Halo(comm=self.comm, n_owned=s.r.size,
+                           **{k: local_arrays[f"halo/{k}"] for k in HALO_ARRAYS})
+        nlist = neighbours.NeighbourList(
+            skin=self.skin, n_levels=int(local_arrays["n_levels"][0]),
+            **{k: local_arrays[f"nlist/{k}"] for k in NLIST_ARRAYS})
+        self.local = domain.LocalSpheres(halo=halo, x=halo.extend(s.x), r=halo.extend(s.r),
+                                         typ=halo.extend(s.typ), nlist=nlist)
+        self.attach_local()
         self.update_moving()
 
 
@@ -437,11 +555,34 @@ def config_fingerprint(cfg: PackingConfig) -> str:
     return hashlib.sha256(json.dumps(resolved, sort_keys=True).encode()).hexdigest()
 
 
-class _Run:
-    """A whole protocol: the stage loop, insertion, checkpoints and the result."""
+def _raise_everywhere(comm, error: Exception | None) -> None:
+    """Raise on every rank the :class:`ConfigError` or :class:`InputFileError` that rank 0
+    met (``error``; ``None`` there: nothing to raise). Collective."""
+    fields = None
+    if isinstance(error, ConfigError):
+        fields = (ConfigError, (error.key, error.value, error.allowed))
+    elif isinstance(error, InputFileError):
+        fields = (InputFileError, (error.path, error.problem))
+    fields = comm.bcast(fields, root=0)
+    if error is not None:
+        raise error
+    if fields is not None:
+        kind, args = fields
+        raise kind(*args)
 
-    def __init__(self, cfg: PackingConfig, checkpoint, progress_stream, log_interval):
-        self.cfg, self.checkpoint = cfg, checkpoint
+
+class _Run:
+    """A whole protocol: the stage loop, insertion, checkpoints and the result.
+
+    Every rank draws the same initial state; rank 0 keeps it (and the reservoir of spheres
+    to insert), the others start empty and receive their spheres at the first list build.
+    Between stages the spheres are gathered on rank 0, which inserts the next stage's
+    batches and writes checkpoints and the output.
+    """
+
+    def __init__(self, cfg: PackingConfig, comm, checkpoint, progress_stream, log_interval):
+        self.cfg, self.comm, self.checkpoint = cfg, comm, checkpoint
+        self.is_root = comm.Get_rank() == 0
         self.progress_stream, self.log_interval = progress_stream, log_interval
         self.rng = np.random.default_rng(cfg.seed)
         self.state, self.reservoir = initial_state(cfg, self.rng)
@@ -449,16 +590,30 @@ class _Run:
         self.skin = resolve_skin(cfg, everything)
         self.box = np.asarray(cfg.box, dtype=float)
         check_box(self.box, cfg.periodic, float(everything.max()), self.skin)
+        if not self.is_root:
+            self.state, self.reservoir = self.state.take(slice(0)), self.reservoir.take(slice(0))
         self.history, self.stages, self.steps, self.stage_index = {}, [], 0, 0
         self.runner = None
         self.inserted = {}  # counts per type inserted at the start of the current stage
-        self.resume_counters = self.resume_nlist = None
+        self.resume_counters = self.resume_local = self.resume_partition = None
 
     # ----------------------------------------------------------------- stages
     def insert(self, index: int) -> dict:
-        """Place the stage's insert batches into the pore space; return counts per type."""
+        """Place the stage's insert batches into the pore space (on rank 0, where the
+        spheres are gathered between stages); return counts per type (collective: an
+        error is raised on every rank)."""
         stage, cfg = self.cfg.protocol[index], self.cfg
-        inserted = {}
+        error = None
+        if self.is_root:
+            try:
+                self.insert_batches(index)
+            except ConfigError as exc:
+                error = exc
+        _raise_everywhere(self.comm, error)
+        return {cfg.type_names[batch.type]: batch.count for batch in stage.insert}
+
+    def insert_batches(self, index: int) -> None:
+        stage, cfg = self.cfg.protocol[index], self.cfg
         for batch in stage.insert:
             of_type = np.flatnonzero(self.reservoir.typ == batch.type)[:batch.count]
             newcomers = self.reservoir.take(of_type)
@@ -473,23 +628,26 @@ class _Run:
                 f"packing.protocol[{index}].insert.{cfg.type_names[batch.type]}.count",
                 cfg.neighbour.grid, cfg.neighbour.level_ratio, batch.region)
             self.state.extend(newcomers)
-            inserted[cfg.type_names[batch.type]] = batch.count
             log.info("stage %s: inserted %d %s", stage.name, batch.count,
                      cfg.type_names[batch.type])
-        return inserted
 
-    def execute(self) -> Packing:
+    def gathered(self) -> State | None:
+        """Every rank's spheres on rank 0, in rank order (``None`` elsewhere; collective)."""
+        rows = {k: domain.gather_rows(self.comm, v)[0] for k, v in self.state.arrays().items()}
+        return State(**rows) if self.is_root else None
+
+    def execute(self) -> Packing | None:
         t0 = time.perf_counter()
         while self.stage_index < len(self.cfg.protocol):
             index = self.stage_index
             resumed = self.resume_counters is not None
             if not resumed:
                 self.inserted = self.insert(index)
-            runner = _Stage(self.cfg, index, self.state, self.box, self.skin, self.rng,
+            runner = _Stage(self.cfg, index, self.state, self.box, self.skin, self.comm,
                             self.progress_stream, self.log_interval, self.on_step)
             if resumed:
-                runner.restore(self.resume_counters, self.resume_nlist)
-                self.resume_counters = self.resume_nlist = None
+                runner.restore(self.resume_counters, self.resume_local, self.resume_partition)
+                self.resume_counters = self.resume_local = self.resume_partition = None
             self.runner = runner
             taken, reason = runner.run(self.steps, resumed=resumed)
             self.runner = None
@@ -500,17 +658,19 @@ class _Run:
                 "name": runner.stage.name, "steps": taken, "termination": reason,
                 "dt": runner.dt, "damping": runner.damping, "displacement_cap": runner.cap,
                 "attraction_range": runner.attraction, "rebuilds": runner.rebuilds,
-                "grid_levels": runner.nlist.n_levels,
-                "converged_fraction": runner.n_converged / self.state.r.size,
+                "grid_levels": runner.grid_levels(),
+                "converged_fraction": runner.n_converged / runner.n_total,
                 "inserted": self.inserted, "box": self.box.tolist(),
-                "solid_fraction": solid_fraction(self.state.r, self.box),
+                "solid_fraction": runner.solid_fraction(),
                 "compaction_reached": None if runner.compaction is None else runner.compacted})
+            gathered = self.gathered()
+            self.state = gathered if self.is_root else self.state.take(slice(0))
             self.stage_index += 1
             if self.checkpoint is not None:
                 self.write_checkpoint()
         log.info("packed %d spheres in %d steps, %.1f s", self.state.r.size, self.steps,
                  time.perf_counter() - t0)
-        return self.result()
+        return self.result() if self.is_root else None
 
     def on_step(self, runner: _Stage) -> None:
         every = self.cfg.checkpoint_every
@@ -518,9 +678,10 @@ class _Run:
             self.write_checkpoint()
 
     # ----------------------------------------------------------------- output
-    def packing(self, history, run_record=None) -> Packing:
-        """The spheres present, in creation order, as a :class:`Packing`."""
-        s, cfg = self.state, self.cfg
+    def packing(self, state: State, history, run_record=None) -> Packing:
+        """The spheres of ``state`` (all of them, on rank 0), in creation order, as a
+        :class:`Packing`."""
+        s, cfg = state, self.cfg
         stage = cfg.protocol[min(self.stage_index, len(cfg.protocol) - 1)]
         order = s.creation_order()
         resolved = cfg.to_dict()
@@ -535,7 +696,7 @@ class _Run:
 
     def result(self) -> Packing:
         s, last = self.state, self.cfg.protocol[-1]
-        return self.packing(self.history, {
+        return self.packing(s, self.history, {
             "skin": self.skin, "n": int(s.r.size), "stages": self.stages,
             "rattlers": int(np.count_nonzero(s.max_sigma <= -last.params.contact_tolerance)),
             "max_overlap": float(np.max(s.max_sigma, initial=0.0)),
@@ -544,13 +705,23 @@ class _Run:
 
     # ----------------------------------------------------------------- checkpoints
     def write_checkpoint(self) -> None:
-        """Write the checkpoint (atomically): the packing so far plus ``/checkpoint``."""
+        """Write the checkpoint (atomically, on rank 0; collective): the packing so far plus
+        ``/checkpoint``. Per-rank arrays (the state in rank order, and mid-stage each
+        rank's list and halo) are stored concatenated, with their rows per rank under
+        ``ranks/``."""
+        arrays = {}
+        per_rank = {f"state/{k}": v for k, v in self.state.arrays().items()}
+        if self.runner is not None:
+            per_rank.update({f"local/{k}": v for k, v in self.runner.local_arrays().items()})
+        for name, values in per_rank.items():
+            arrays[name], arrays[f"ranks/{name}"] = domain.gather_rows(self.comm, values)
+        if not self.is_root:
+            return
         history = dict(self.history)
         meta = {"fingerprint": config_fingerprint(self.cfg),
                 "rng": self.rng.bit_generator.state, "stage_index": self.stage_index,
                 "steps": self.steps, "skin": self.skin, "stages": self.stages,
-                "inserted": self.inserted, "runner": None}
-        arrays = {f"state/{k}": v for k, v in self.state.arrays().items()}
+                "inserted": self.inserted, "runner": None, "ranks": self.comm.Get_size()}
         arrays.update({f"reservoir/{k}": v for k, v in self.reservoir.arrays().items()})
         arrays["box"] = self.box
         if self.runner is not None:
@@ -558,19 +729,15 @@ class _Run:
             history[self.runner.stage.name] = {k: np.asarray(v)
                                                for k, v in counters.pop("history").items()}
             meta["runner"] = counters
-            arrays.update({f"nlist/{k}": getattr(self.runner.nlist, k) for k in NLIST_ARRAYS})
-        write_checkpoint(self.packing(history), arrays, meta, self.checkpoint)
+            arrays.update({f"partition/{k}": getattr(self.runner.partition, k)
+                           for k in PARTITION_ARRAYS})
+        state = State(**{k: arrays[f"state/{k}"] for k in self.state.arrays()})
+        write_checkpoint(self.packing(state, history), arrays, meta, self.checkpoint)
         log.info("checkpoint %s: stage %d, step %d", self.checkpoint, self.stage_index,
                  self.steps + (self.runner.step if self.runner else 0))
 
-    def resume(self, path) -> None:
-        """Take up the run saved in the checkpoint ``path``.
-
-        Raises
-        ------
-        pipeline_common.InputFileError
-            If the file is missing, not a packing checkpoint, or written for another config.
-        """
+    def read_resume(self, path):
+        """The checkpoint ``path``, checked against this config and rank count (rank 0)."""
         saved, arrays, meta = read_checkpoint(path)
         fingerprint = config_fingerprint(self.cfg)
         if meta.get("fingerprint") != fingerprint:
@@ -578,27 +745,70 @@ class _Run:
                                        f"{str(meta.get('fingerprint'))[:12]}…, this config "
                                        f"{fingerprint[:12]}…); resume with the config that "
                                        "wrote it, or start afresh without --resume")
-        self.state = State(**{k: arrays[f"state/{k}"] for k in self.state.arrays()})
-        self.reservoir = State(**{k: arrays[f"reservoir/{k}"] for k in self.reservoir.arrays()})
-        self.box = arrays["box"]
-        self.rng.bit_generator.state = meta["rng"]
+        ranks = meta.get("ranks", 1)
+        if meta["runner"] is not None and ranks != self.comm.Get_size():
+            raise InputFileError(path, f"written in the middle of a stage by {ranks} MPI "
+                                       f"ranks; resume it with {ranks} ranks (a stage-end "
+                                       "checkpoint resumes on any number)")
+        return saved, arrays, meta
+
+    def resume(self, path) -> None:
+        """Take up the run saved in the checkpoint ``path`` (collective; rank 0 reads it and
+        hands every rank its spheres, and mid-stage its list and halo).
+
+        Raises
+        ------
+        pipeline_common.InputFileError
+            If the file is missing, not a packing checkpoint, written for another config,
+            or written mid-stage by another number of ranks.
+        """
+        comm, loaded, error = self.comm, None, None
+        if self.is_root:
+            try:
+                loaded = self.read_resume(path)
+            except InputFileError as exc:
+                error = exc
+        _raise_everywhere(comm, error)
+        saved, arrays, meta = loaded if self.is_root else (None, {}, None)
+        meta = comm.bcast(meta, root=0)
+        names = [s.name for s in self.cfg.protocol]
+        histories = comm.bcast(saved.history if self.is_root else None, root=0)
+
+        def rows_per_rank(name):
+            if meta["runner"] is None:  # a stage end: every sphere is on rank 0
+                return np.array([arrays[name].shape[0] if self.is_root else 0]
+                                + [0] * (comm.Get_size() - 1))
+            return comm.bcast(arrays[f"ranks/{name}"] if self.is_root else None, root=0)
+
+        def scatter(name):
+            return domain.scatter_rows(comm, arrays.get(name), rows_per_rank(name))
+
+        self.state = State(**{k: scatter(f"state/{k}") for k in self.state.arrays()})
+        if self.is_root:
+            self.reservoir = State(**{k: arrays[f"reservoir/{k}"]
+                                      for k in self.reservoir.arrays()})
+            self.rng.bit_generator.state = meta["rng"]
+        self.box = comm.bcast(arrays.get("box"), root=0)
         self.stage_index, self.steps, self.skin = meta["stage_index"], meta["steps"], meta["skin"]
         self.stages, self.inserted = meta["stages"], meta["inserted"]
-        names = [s.name for s in self.cfg.protocol]
-        self.history = {name: {q: saved.history[name][q] for q in HISTORY_FIELDS}
+        self.history = {name: {q: histories[name][q] for q in HISTORY_FIELDS}
                         for name in names[:self.stage_index]}
         if meta["runner"] is not None:
             counters = dict(meta["runner"])
-            partial = saved.history[names[self.stage_index]]
+            partial = histories[names[self.stage_index]]
             counters["history"] = {q: partial[q].tolist() for q in HISTORY_FIELDS}
             self.resume_counters = counters
-            self.resume_nlist = {k: arrays[f"nlist/{k}"] for k in NLIST_ARRAYS}
+            local_names = [f"nlist/{k}" for k in NLIST_ARRAYS] + \
+                [f"halo/{k}" for k in HALO_ARRAYS] + ["n_levels"]
+            self.resume_local = {k: scatter(f"local/{k}") for k in local_names}
+            self.resume_partition = {k: comm.bcast(arrays.get(f"partition/{k}"), root=0)
+                                     for k in PARTITION_ARRAYS}
         log.info("resumed from %s: stage %d, step %d", path, self.stage_index,
                  self.steps + (meta["runner"] or {}).get("step", 0))
 
 
 def run(config, comm=None, *, checkpoint=None, resume=None, progress_stream=None,
-        log_interval: float = 5.0) -> Packing:
+        log_interval: float = 5.0) -> Packing | None:
     """Build a sphere packing from a packing config.
 
     Parameters
@@ -607,40 +817,40 @@ def run(config, comm=None, *, checkpoint=None, resume=None, progress_stream=None
         A config file (a whole study or its packing section), a mapping, or a validated
         :class:`packing.config.PackingConfig`.
     comm : mpi4py communicator, optional
-        One rank only for now; MPI domain decomposition is issue 4.
+        Run domain-decomposed over its ranks (collective: every rank calls ``run`` with
+        the same arguments); ``None``: one rank (``MPI.COMM_SELF``). The same seed and
+        rank count give an identical packing; other rank counts give a statistically
+        equivalent one (docs/packing_mpi.md).
     checkpoint : str or os.PathLike, optional
-        Write a checkpoint here at each stage end and every ``checkpoint_every`` steps.
+        Write a checkpoint here (from rank 0) at each stage end and every
+        ``checkpoint_every`` steps.
     resume : str or os.PathLike, optional
-        Continue from this checkpoint (written for the same config); the result is
-        identical to the uninterrupted run's.
+        Continue from this checkpoint (written for the same config, and mid-stage with
+        the same number of ranks); the result is identical to the uninterrupted run's.
     progress_stream : file-like, optional
-        Where progress lines go (``None``: only the ``packing`` logger).
+        Where progress lines go on rank 0 (``None``: only the ``packing`` logger).
     log_interval : float
         Seconds between progress lines.
 
     Returns
     -------
-    packing.io.Packing
-        Centres, radii, types, convergence state and per-stage history; ``config`` holds
-        the resolved config plus a ``run`` record (derived dt, damping, skin, stage outcomes,
-        final box, size report). Wall time goes to the log only, so that the same seed gives
-        an identical file.
+    packing.io.Packing or None
+        On rank 0: centres, radii, types, convergence state and per-stage history;
+        ``config`` holds the resolved config plus a ``run`` record (derived dt, damping,
+        skin, stage outcomes, final box, size report). Wall time goes to the log only, so
+        that the same seed gives an identical file. ``None`` on the other ranks.
 
     Raises
     ------
     pipeline_common.ConfigError
         For an invalid config (before any work starts), or insert batches the pore space
-        cannot take, or a compaction target the box cannot reach.
+        cannot take, or a compaction target the box cannot reach (on every rank).
     pipeline_common.InputFileError
-        If ``resume`` is missing, not a checkpoint, or from a different config.
-    NotImplementedError
-        If ``comm`` has more than one rank.
+        If ``resume`` is missing, not a checkpoint, from a different config, or written
+        mid-stage by another number of ranks (on every rank).
     """
-    if comm is not None and comm.Get_size() > 1:
-        raise NotImplementedError(
-            f"packing.run got a communicator with {comm.Get_size()} ranks; MPI domain "
-            "decomposition is issue 4 and not implemented yet: run with one rank")
-    protocol = _Run(load(config), checkpoint, progress_stream, log_interval)
+    comm = MPI.COMM_SELF if comm is None else comm
+    protocol = _Run(load(config), comm, checkpoint, progress_stream, log_interval)
     if resume is not None:
         protocol.resume(resume)
     return protocol.execute()

@@ -75,12 +75,7 @@ def test_walls_keep_spheres_inside():
     assert p.converged
 
 
-def test_run_refuses_several_ranks_and_small_box():
-    class TwoRanks:
-        def Get_size(self):
-            return 2
-    with pytest.raises(NotImplementedError, match="issue 4"):
-        packing.run(SMALL, comm=TwoRanks())
+def test_run_refuses_a_small_box():
     tiny = dict(SMALL, box=[10, 24, 24])
     with pytest.raises(ConfigError, match=r"packing.box\[0\].*twice the largest"):
         packing.run(tiny)
