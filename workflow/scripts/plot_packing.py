@@ -49,8 +49,12 @@ def plot_size_distribution(packing, path):
 
 
 def plot_history(packing, path):
-    """Every per-step diagnostic of every protocol stage against the cumulative step."""
-    stages = list(packing.history.items())
+    """Every per-step diagnostic of every protocol stage against the run-wide step.
+
+    The stored ``step`` already counts over the whole run; HDF5 lists the stages
+    alphabetically, so they are put back in run order by their first step.
+    """
+    stages = sorted(packing.history.items(), key=lambda item: item[1]["step"][0])
     quantities = sorted({q for _, hist in stages for q in hist if q != "step"})
     if not quantities:
         raise SystemExit(f"the packing has no convergence history (stages: {[s for s, _ in stages]})")
@@ -58,16 +62,13 @@ def plot_history(packing, path):
     nrows = (len(quantities) + 1) // ncols
     fig, axes = plt.subplots(nrows, ncols, figsize=(9, 2.6 * nrows), squeeze=False,
                              constrained_layout=True)
-    offset = 0
     for stage_index, (stage, hist) in enumerate(stages):
-        length = max(len(v) for v in hist.values())
-        steps = offset + np.asarray(hist.get("step", np.arange(length)), dtype=float)
+        steps = np.asarray(hist["step"], dtype=float)
         for ax, quantity in zip(axes.flat, quantities):
             if quantity in hist:
                 ax.plot(steps, hist[quantity], color=f"C{stage_index}", label=stage)
             if stage_index:
-                ax.axvline(offset, color="0.6", linewidth=0.8)
-        offset = steps[-1] if len(steps) else offset
+                ax.axvline(steps[0], color="0.6", linewidth=0.8)
     for ax, quantity in zip(axes.flat, quantities):
         values = np.concatenate([np.ravel(h[quantity]) for _, h in stages if quantity in h])
         if np.all(values > 0) and values.max() > 100 * values.min():
