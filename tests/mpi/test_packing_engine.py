@@ -110,3 +110,10 @@ def test_one_two_and_three_ranks_give_the_same_packing_statistically(runs):
             assert ks <= KS_DISTANCE_MAX, (ranks, t, ks)
         assert mean_coordination(p) == pytest.approx(mean_coordination(ref),
                                                      rel=COORDINATION_REL)
+
+
+def test_a_mid_stage_checkpoint_of_two_ranks_refuses_one(runs):
+    from pipeline_common import InputFileError
+    with pytest.raises(InputFileError, match=r"mid_stage\.h5: written in the middle of a "
+                                             r"stage by 2 MPI ranks; resume it with 2"):
+        packing.run(clogging_config(), resume=runs["folder"] / "mid_stage.h5")
