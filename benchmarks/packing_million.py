@@ -89,7 +89,7 @@ def main():
     ap.add_argument("--skin", type=float, default=1.0, help="µm")
     ap.add_argument("--minutes", type=float, default=30.0, help="wall-time budget")
     ap.add_argument("--calibrate", type=int, default=60, help="steps timed first")
-    ap.add_argument("--step-allowance", type=float, default=1.5,
+    ap.add_argument("--step-allowance", type=float, default=3.0,
                     help="step limit = remaining time / early cost per step × this")
     ap.add_argument("--log-interval", type=float, default=20.0)
     ap.add_argument("--progress-log", type=Path,
