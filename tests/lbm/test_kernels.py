@@ -12,6 +12,19 @@ TO_NAIVE = np.array([int(np.flatnonzero((naive.VELOCITIES == c).all(axis=1))[0])
                      for c in lattice.VELOCITIES])
 
 
+def assert_state_matches_dense(state, dense, domain, force, atol_populations, atol_fields, step):
+    """The sparse state's populations, density and momentum equal the dense reference's."""
+    ours = state.populations() + lattice.WEIGHTS[:, None]
+    reference = dense.reshape(19, -1)[TO_NAIVE[:, None], domain.cells[None, :]]
+    np.testing.assert_allclose(ours, reference, rtol=0, atol=atol_populations,
+                               err_msg=f"step {step}")
+    rho, momentum = state.fields()
+    rho_ref, u_ref = naive.macroscopic(dense, force)
+    np.testing.assert_allclose(rho, rho_ref.ravel()[domain.cells], atol=atol_fields)
+    np.testing.assert_allclose(momentum, (rho_ref * u_ref).reshape(3, -1)[:, domain.cells],
+                               atol=atol_fields)
+
+
 def _naive_collision(collision, tau, magic, force):
     if collision == "mrt":
         moments = np.empty((19, 19))
@@ -47,13 +60,7 @@ def test_sparse_step_matches_dense_reference(rng, scheme, collision):
     for step in range(1, 6):
         dense = naive.step(dense, solid, collide)
         state.step(1)
-        ours = state.populations() + lattice.WEIGHTS[:, None]
-        reference = dense.reshape(19, -1)[TO_NAIVE[:, None], domain.cells[None, :]]
-        np.testing.assert_allclose(ours, reference, rtol=0, atol=1e-14, err_msg=f"step {step}")
-        rho, momentum = state.fields()
-        rho_ref, u_ref = naive.macroscopic(dense, force)
-        np.testing.assert_allclose(rho, rho_ref.ravel()[domain.cells], atol=1e-13)
-        np.testing.assert_allclose(momentum, (rho_ref * u_ref).reshape(3, -1)[:, domain.cells], atol=1e-13)
+        assert_state_matches_dense(state, dense, domain, force, 1e-14, 1e-13, step)
 
 
 def test_float32_step_tracks_float64(rng):

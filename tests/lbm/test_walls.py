@@ -11,13 +11,13 @@ from lbm import LBMConfig, permeability
 from lbm import geometry as G
 from lbm.cli import main
 from lbm.domain import build_domain
-from lbm.lattice import VELOCITIES, WEIGHTS
+from lbm.lattice import VELOCITIES
 from lbm.lattice_state import LatticeState
 from lbm.walls import SphereWalls, link_coefficients, wall_links
 from packing import io as packing_io
 from pipeline_common import ConfigError, file_sha256
 from tests.lbm import naive
-from tests.lbm.test_kernels import TO_NAIVE, _naive_collision
+from tests.lbm.test_kernels import TO_NAIVE, _naive_collision, assert_state_matches_dense
 from voxelize import voxelize
 from voxelize.io import read_image, write_image
 
@@ -90,13 +90,7 @@ def test_interpolated_steps_match_dense_reference(rng, scheme, collision, bounce
     for step in range(1, 7):
         dense = naive.stream_interpolated(collide(dense), solid, kappa)
         state.step(1)
-        reference = dense.reshape(19, -1)[TO_NAIVE[:, None], domain.cells[None, :]]
-        ours = state.populations() + WEIGHTS[:, None]
-        np.testing.assert_allclose(ours, reference, rtol=0, atol=1e-15, err_msg=f"step {step}")
-        rho, momentum = state.fields()
-        rho_ref, u_ref = naive.macroscopic(dense, force)
-        np.testing.assert_allclose(rho, rho_ref.ravel()[domain.cells], atol=1e-14)
-        np.testing.assert_allclose(momentum, (rho_ref * u_ref).reshape(3, -1)[:, domain.cells], atol=1e-14)
+        assert_state_matches_dense(state, dense, domain, force, 1e-15, 1e-14, step)
 
 
 def test_sphere_wall_distances_match_brute_force(rng):
