@@ -117,3 +117,43 @@ def test_a_mid_stage_checkpoint_of_two_ranks_refuses_one(runs):
     with pytest.raises(InputFileError, match=r"mid_stage\.h5: written in the middle of a "
                                              r"stage by 2 MPI ranks; resume it with 2"):
         packing.run(clogging_config(), resume=runs["folder"] / "mid_stage.h5")
+
+
+def test_cli_config_error_ends_every_rank_with_status_2_and_one_message(tmp_path):
+    if not MPIEXEC.exists():
+        pytest.skip("mpiexec not found next to the interpreter")
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(dict(clogging_config(), box=[-1, 60, 60])))
+    job = mpiexec(2, "-m", "packing", bad, "-o", tmp_path / "out.h5", cwd=tmp_path)
+    assert job.returncode == 2, job.stderr[-2000:]
+    assert job.stderr.count("error: packing.box") == 1
+    assert not (tmp_path / "out.h5").exists()
+
+
+def test_two_ranks_with_walls_gravity_and_box_compaction_repeat_and_resume(tmp_path):
+    """Settling under gravity on a wall axis, then box compaction (the partition scaled
+    with the box), on 2 ranks: repeat and mid-compaction resume identical, and the same
+    outcome as on 1 rank."""
+    if not MPIEXEC.exists():
+        pytest.skip("mpiexec not found next to the interpreter")
+    cfg = {"box": [14, 14, 18], "walls": ["z"], "seed": 9, "checkpoint_every": 40,
+           "types": {"s": {"count": 80, "radius": {"law": "uniform", "min": 1.0, "max": 1.3}}},
+           "engine": {"random_force": 0.0},
+           "protocol": [{"name": "fall", "gravity": [0, 0, -0.05], "window_push": 0.0,
+                         "until": "settled", "settle_speed": 0.2, "max_steps": 400},
+                        {"name": "squeeze", "until": "max_steps", "max_steps": 300,
+                         "compaction": {"mode": "box", "target_solid_fraction": 0.5,
+                                        "rate": 1e-3, "axes": ["x", "z"]}}]}
+    (tmp_path / "config.json").write_text(json.dumps(cfg))
+    one = packing.run(cfg)
+    job = mpiexec(2, CHECKS, tmp_path / "config.json", tmp_path, cwd=tmp_path)
+    assert job.returncode == 0, job.stderr[-3000:]
+    checks = json.loads((tmp_path / "checks.json").read_text())
+    assert checks["mid_stage_checkpoint"] and checks["repeat_identical"]
+    assert checks["resume_identical"]
+    two = packing.read(tmp_path / "a.h5")
+    assert two.box[1] == 14 and two.box[2] < 18
+    np.testing.assert_allclose(two.box, one.box, rtol=1e-3)
+    assert np.all((two.center[:, 2] >= 0) & (two.center[:, 2] <= two.box[2]))
+    assert two.config["run"]["solid_fraction"] == pytest.approx(
+        one.config["run"]["solid_fraction"], abs=SOLID_FRACTION_ABS)
