@@ -11,13 +11,17 @@ Under MPI: ``mpiexec -n R python -m mpi4py -m packing CONFIG -o OUT.h5 ...`` run
 domain-decomposed over ``MPI.COMM_WORLD``; only rank 0 prints, logs and writes. An error of
 the config or the input ends every rank with status 2; an uncaught exception on one rank
 ends the job through ``python -m mpi4py`` (``MPI_Abort``) instead of leaving the others
-waiting.
+waiting. Ranks × numba threads are kept within the node's cores: each rank uses at most
+(cores / ranks on its node) threads (and at most ``NUMBA_NUM_THREADS``).
 """
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
+
+import numba
 
 from mpi4py import MPI
 
@@ -40,10 +44,19 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def threads_per_rank(requested: int, cores: int, ranks_on_node: int) -> int:
+    """Numba threads for one rank: the requested number, at most the node's cores shared
+    by its ranks, at least 1."""
+    return max(1, min(requested, cores // ranks_on_node))
+
+
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     comm = MPI.COMM_WORLD
     root = comm.Get_rank() == 0
+    ranks_on_node = comm.Split_type(MPI.COMM_TYPE_SHARED).Get_size()
+    numba.set_num_threads(threads_per_rank(numba.config.NUMBA_NUM_THREADS, os.cpu_count() or 1,
+                                           ranks_on_node))
     logger = logging.getLogger("packing")
     logger.setLevel(logging.INFO if root else logging.WARNING)
     if args.log and root:

@@ -149,3 +149,11 @@ def test_search_directions_are_keyed_by_seed_id_and_step(rng):
     search_directions(np.arange(20000), 1, 5, many)
     for axis in range(3):  # isotropic: each component uniform on [−1, 1]
         assert stats.kstest(many[:, axis], "uniform", args=(-1, 2)).pvalue > 1e-3
+
+
+def test_cli_keeps_ranks_times_threads_within_the_cores():
+    from packing.cli import threads_per_rank
+    assert threads_per_rank(8, 8, 1) == 8      # one process: as requested
+    assert threads_per_rank(8, 8, 2) == 4      # two ranks on the node share its cores
+    assert threads_per_rank(2, 16, 2) == 2     # never more than NUMBA_NUM_THREADS
+    assert threads_per_rank(4, 2, 3) == 1      # more ranks than cores: one thread each
