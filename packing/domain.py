@@ -286,8 +286,15 @@ def migrate(comm, destination: np.ndarray, arrays: Mapping[str, np.ndarray],
     Returns
     -------
     dict name -> ndarray (n_new, ...)
+        With ``order_by=None`` and no sphere changing rank anywhere, ``arrays`` itself
+        (nothing to send; one ``Allreduce`` decides it).
     """
     destination = np.asarray(destination, dtype=np.int64)
+    if order_by is None:
+        leaving = np.array([np.count_nonzero(destination != comm.Get_rank())], dtype=np.int64)
+        comm.Allreduce(MPI.IN_PLACE, leaving, op=MPI.SUM)
+        if leaving[0] == 0:
+            return dict(arrays)
     order = np.argsort(destination, kind="stable")
     send_counts = np.bincount(destination, minlength=comm.Get_size()).astype(np.int64)
     recv_counts = _exchange_counts(comm, send_counts)
@@ -549,6 +556,11 @@ def select_ghosts(comm, x: np.ndarray, r: np.ndarray, partition: Partition, box,
     distance is taken over the images, and the ghost keeps its wrapped position.
     """
     rank, n_ranks = comm.Get_rank(), comm.Get_size()
+    if n_ranks == 1:  # no other rank: no ghosts (periodic images are the kernels' business)
+        nothing = np.zeros(1, dtype=np.int64)
+        return Halo(comm=comm, n_owned=x.shape[0], send_index=np.zeros(0, dtype=np.int64),
+                    send_counts=nothing, recv_counts=nothing.copy(),
+                    source=np.zeros(0, dtype=np.int32))
     box = np.asarray(box, dtype=float)
     periodic = np.asarray(periodic, dtype=np.bool_)
     x = np.ascontiguousarray(x, dtype=float)
