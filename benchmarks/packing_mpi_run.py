@@ -10,6 +10,10 @@ start-up). The config: the paper's size laws (0.2 % grains, lognormal median 40 
 paper's box scaled to N (1150 µm at 10⁶), all periodic, ``--steps`` steps from the random
 start (``until: max_steps``), where the overlaps and the list rebuilds are heaviest.
 Prints JSON with the medians and ratios; writes ``benchmarks/out/packing_mpi_run.json``.
+
+``--baseline DIR`` adds, interleaved, 1 rank × 1 thread with the ``packing`` package of
+another source tree (e.g. ``git archive 7744d89 packing pipeline_common | tar -x -C DIR``,
+the engine before it ran through the MPI layer): the one-rank cost of the layer.
 """
 import argparse
 import json
@@ -38,7 +42,9 @@ def config(n: int, steps: int) -> dict:
             "engine": {"max_steps": steps, "until": "max_steps"}}
 
 
-def worker(path: str) -> None:
+def worker(path: str, tree: str | None) -> None:
+    if tree:
+        sys.path.insert(0, tree)
     from mpi4py import MPI
 
     import packing
@@ -53,9 +59,10 @@ def worker(path: str) -> None:
                           "rebuilds": result.config["run"]["stages"][0]["rebuilds"]}))
 
 
-def launch(path: Path, ranks: int, threads: int) -> dict:
+def launch(path: Path, ranks: int, threads: int, tree: str | None = None) -> dict:
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
-    command = [sys.executable, "-m", "mpi4py", __file__, "--worker", str(path)]
+    command = [sys.executable, "-m", "mpi4py", __file__, "--worker", str(path)] + \
+        (["--tree", tree] if tree else [])
     if ranks > 1:
         command = [str(Path(sys.executable).with_name("mpiexec")), "-n", str(ranks)] + command
     out = subprocess.run(command, env=env, check=True, capture_output=True, text=True)
@@ -67,31 +74,39 @@ def main() -> None:
     parser.add_argument("--n", type=float, nargs="+", default=[1e5])
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--baseline", help="source tree of a baseline packing package")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
+    parser.add_argument("--tree", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        worker(args.worker)
+        worker(args.worker, args.tree)
         return
     out_dir = REPO / "benchmarks" / "out"
     out_dir.mkdir(parents=True, exist_ok=True)
-    setups = {"2x1": (2, 1), "1x2": (1, 2), "1x1": (1, 1)}
+    setups = {"2x1": (2, 1, None), "1x2": (1, 2, None), "1x1": (1, 1, None)}
+    if args.baseline:
+        setups["1x1_baseline"] = (1, 1, args.baseline)
     report = {"machine": "shared 2-core machine (other jobs running); medians of repeats",
               "load_average_start": os.getloadavg()[0], "results": []}
     for n in map(int, args.n):
         path = out_dir / f"packing_mpi_run_{n}.json.cfg"
         path.write_text(json.dumps(config(n, args.steps)))
-        launch(path, 1, 1)  # warm numba's cache before ranks compile concurrently
+        for ranks, threads, tree in setups.values():  # warm numba's caches serially
+            if ranks == 1 and threads == 1:
+                launch(path, 1, 1, tree)
         times = {name: [] for name in setups}
         for _ in range(args.repeats):
-            for name, (ranks, threads) in setups.items():
-                record = launch(path, ranks, threads)
+            for name, (ranks, threads, tree) in setups.items():
+                record = launch(path, ranks, threads, tree)
                 times[name].append(record["seconds"])
         median = {name: statistics.median(values) for name, values in times.items()}
         report["results"].append({
             "n": n, "steps": args.steps, "seconds": times, "median_seconds": median,
             "speedup_2x1_over_1x1": median["1x1"] / median["2x1"],
             "speedup_1x2_over_1x1": median["1x1"] / median["1x2"],
-            "ratio_2x1_over_1x2": median["1x2"] / median["2x1"]})
+            "ratio_2x1_over_1x2": median["1x2"] / median["2x1"],
+            "ratio_1x1_over_baseline": median["1x1"] / median["1x1_baseline"]
+            if args.baseline else None})
     report["load_average_end"] = os.getloadavg()[0]
     (out_dir / "packing_mpi_run.json").write_text(json.dumps(report, indent=1))
     print(json.dumps(report, indent=1))
