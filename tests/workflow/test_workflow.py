@@ -81,12 +81,14 @@ def test_dry_run_builds_the_whole_dag(config_file, tmp_path):
     assert job_counts(result.stdout) == expected_counts(load_study(REPO / config_file))
 
 
-def test_paper_study_on_slurm_launches_the_packer_through_srun(tmp_path):
+@pytest.mark.parametrize("config_file", ["paper.yaml", "packing_1e7.yaml"])
+def test_cluster_study_on_slurm_launches_the_packer_through_srun(config_file, tmp_path):
+    """The paper study (10⁶ spheres) and 10⁷ spheres on 64 ranks, dry-run with the profile."""
     pytest.importorskip("snakemake_executor_plugin_slurm")
     result = snakemake("--dry-run", "--workflow-profile", str(REPO / "profiles" / "slurm"),
-                       "--configfile", str(REPO / "config" / "paper.yaml"), cwd=tmp_path)
+                       "--configfile", str(REPO / "config" / config_file), cwd=tmp_path)
     assert result.returncode == 0, result.stderr + result.stdout
-    study = load_study(REPO / "config" / "paper.yaml")
+    study = load_study(REPO / "config" / config_file)
     tasks = study["resources"]["pack"]["tasks"]
     pack_lines = [line for line in result.stdout.splitlines() if "-m packing" in line]
     assert pack_lines and all(f"srun -n {tasks} python -m mpi4py -m packing" in line
