@@ -382,8 +382,8 @@ def idle_search(f, force_free, converged, moving, inv_mass, force_per_mass, sear
 
     A sphere is idle when it is mobile, unconverged and feels no force. An idle sphere with a
     search direction gets ``force_per_mass · m · direction`` added to its force; one without
-    is flagged in ``needs_direction`` (the caller draws directions, reproducibly, with the
-    run's generator). Spheres that are not idle lose their direction. ``stuck[i]`` counts
+    is flagged in ``needs_direction`` (the caller draws directions, reproducibly, keyed by
+    seed, sphere id and step, so that they do not depend on which rank owns the sphere). Spheres that are not idle lose their direction. ``stuck[i]`` counts
     consecutive unconverged steps. Returns the number of flagged spheres.
     """
     n_needing = 0

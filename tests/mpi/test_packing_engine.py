@@ -14,6 +14,7 @@ import yaml
 from scipy import spatial, stats
 
 import packing
+from tests.packing.test_checkpoint import settle_then_squeeze
 
 pytestmark = pytest.mark.mpi
 
@@ -136,14 +137,7 @@ def test_two_ranks_with_walls_gravity_and_box_compaction_repeat_and_resume(tmp_p
     outcome as on 1 rank."""
     if not MPIEXEC.exists():
         pytest.skip("mpiexec not found next to the interpreter")
-    cfg = {"box": [14, 14, 18], "walls": ["z"], "seed": 9, "checkpoint_every": 40,
-           "types": {"s": {"count": 80, "radius": {"law": "uniform", "min": 1.0, "max": 1.3}}},
-           "engine": {"random_force": 0.0},
-           "protocol": [{"name": "fall", "gravity": [0, 0, -0.05], "window_push": 0.0,
-                         "until": "settled", "settle_speed": 0.2, "max_steps": 400},
-                        {"name": "squeeze", "until": "max_steps", "max_steps": 300,
-                         "compaction": {"mode": "box", "target_solid_fraction": 0.5,
-                                        "rate": 1e-3, "axes": ["x", "z"]}}]}
+    cfg = settle_then_squeeze()
     (tmp_path / "config.json").write_text(json.dumps(cfg))
     one = packing.run(cfg)
     job = mpiexec(2, CHECKS, tmp_path / "config.json", tmp_path, cwd=tmp_path)

@@ -9,7 +9,6 @@ import time
 from pathlib import Path
 
 import h5py
-import numba
 import numpy as np
 import pytest
 import yaml
@@ -29,12 +28,19 @@ def small_clogging():
     return cfg
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_numba_thread")
+
+
+def settle_then_squeeze():
+    """Settling under gravity on a wall axis, then box compaction along x and z."""
+    return {"box": [14, 14, 18], "walls": ["z"], "seed": 9, "checkpoint_every": 40,
+            "types": {"s": {"count": 80, "radius": {"law": "uniform", "min": 1.0, "max": 1.3}}},
+            "engine": {"random_force": 0.0},
+            "protocol": [{"name": "fall", "gravity": [0, 0, -0.05], "window_push": 0.0,
+                          "until": "settled", "settle_speed": 0.2, "max_steps": 400},
+                         {"name": "squeeze", "until": "max_steps", "max_steps": 300,
+                          "compaction": {"mode": "box", "target_solid_fraction": 0.5,
+                                         "rate": 1e-3, "axes": ["x", "z"]}}]}
 
 
 @pytest.fixture(scope="module")
@@ -118,14 +124,7 @@ def test_resume_refuses_missing_foreign_and_other_config_files(every_checkpoint,
 
 def test_resume_during_gravity_and_box_compaction(tmp_path, monkeypatch):
     """Counters of the other stage kinds (box, affine shift, settle) survive a resume."""
-    cfg = {"box": [14, 14, 18], "walls": ["z"], "seed": 9, "checkpoint_every": 40,
-           "types": {"s": {"count": 80, "radius": {"law": "uniform", "min": 1.0, "max": 1.3}}},
-           "engine": {"random_force": 0.0},
-           "protocol": [{"name": "fall", "gravity": [0, 0, -0.05], "window_push": 0.0,
-                         "until": "settled", "settle_speed": 0.2, "max_steps": 400},
-                        {"name": "squeeze", "until": "max_steps", "max_steps": 300,
-                         "compaction": {"mode": "box", "target_solid_fraction": 0.5,
-                                        "rate": 1e-3, "axes": ["x", "z"]}}]}
+    cfg = settle_then_squeeze()
     saved = []
     original = engine.write_checkpoint
 

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 import yaml
 
-import numba
 
 import packing
 from packing import _stage_kernels, engine, insertion, neighbours
@@ -22,13 +21,7 @@ from . import naive
 EXAMPLES = Path(__file__).parents[2] / "config" / "examples"
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """These systems are small: a parallel launch per kernel costs more than the work."""
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_numba_thread")
 
 
 def run_with_stage_ends(cfg, tmp_path, monkeypatch):
