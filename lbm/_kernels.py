@@ -264,6 +264,21 @@ def _collide(blk, m, kind, omega_plus, omega_minus, amat, bmat, fx, fy, fz):
         _collide_matrix(blk, m, amat, bmat, fx, fy, fz)
 
 
+@njit(cache=True, inline="always")
+def _collide_aa_block(buf, blk, out, b, start, m, kind, coef, amat, bmat, fx, fy, fz,
+                      link_start, link_cell, link_pop, link_coef, saved):
+    """One gathered block ``blk`` (cells start … start + m of block b) of the AA kernels:
+    wall corrections, collision into ``out``, wall populations saved."""
+    first, stop = link_start[b], link_start[b + 1]
+    _correct_wall_populations(blk, start, first, stop, link_cell, link_pop, link_coef, saved)
+    if kind == KIND_TRT:
+        _collide_trt_fast(buf, m, coef)
+    else:
+        _collide_matrix(blk, m, amat, bmat, fx, fy, fz)
+        out[:, :m] = blk[:, :m]
+    _save_wall_populations(out, start, first, stop, link_cell, link_pop, saved)
+
+
 @njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
 def aa_even_step(f, n_cells, kind, coef, amat, bmat, fx, fy, fz, link_start, link_cell,
                  link_pop, link_coef, saved):
@@ -295,14 +310,8 @@ def aa_even_step(f, n_cells, kind, coef, amat, bmat, fx, fy, fz, link_start, lin
                 base = q * n_cells + start
                 for j in range(m):
                     blk[q, j] = f[base + j]
-            first, stop = link_start[b], link_start[b + 1]
-            _correct_wall_populations(blk, start, first, stop, link_cell, link_pop, link_coef, saved)
-            if kind == KIND_TRT:
-                _collide_trt_fast(buf, m, coef)
-            else:
-                _collide_matrix(blk, m, amat, bmat, fx, fy, fz)
-                out[:, :m] = blk[:, :m]
-            _save_wall_populations(out, start, first, stop, link_cell, link_pop, saved)
+            _collide_aa_block(buf, blk, out, b, start, m, kind, coef, amat, bmat, fx, fy, fz,
+                              link_start, link_cell, link_pop, link_coef, saved)
             for q in range(19):
                 base = _OPP[q] * n_cells + start
                 for j in range(m):
@@ -333,14 +342,8 @@ def aa_odd_step(f, table, n_cells, kind, coef, amat, bmat, fx, fy, fz, link_star
             for q in range(1, 19):
                 for j in range(m):
                     blk[q, j] = f[table[q, start + j]]
-            first, stop = link_start[b], link_start[b + 1]
-            _correct_wall_populations(blk, start, first, stop, link_cell, link_pop, link_coef, saved)
-            if kind == KIND_TRT:
-                _collide_trt_fast(buf, m, coef)
-            else:
-                _collide_matrix(blk, m, amat, bmat, fx, fy, fz)
-                out[:, :m] = blk[:, :m]
-            _save_wall_populations(out, start, first, stop, link_cell, link_pop, saved)
+            _collide_aa_block(buf, blk, out, b, start, m, kind, coef, amat, bmat, fx, fy, fz,
+                              link_start, link_cell, link_pop, link_coef, saved)
             for j in range(m):
                 f[start + j] = out[0, j]
             for q in range(1, 19):
