@@ -29,7 +29,7 @@ from scipy import stats
 from pipeline_common import ConfigError, InputFileError, ProgressLine, check_memory
 
 from . import _kernels, _stage_kernels, domain, insertion, neighbours
-from .config import MASS_RULES, PackingConfig, StageConfig, load
+from .config import MASS_RULES, PackingConfig, load
 from .io import Packing, read_checkpoint, write_checkpoint
 
 log = logging.getLogger("packing")
