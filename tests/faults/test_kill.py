@@ -94,10 +94,13 @@ def _voxelize(tmp_path, seed, h):
         assert proc.poll() is None, proc.communicate()[1][-3000:]
         assert time.monotonic() - t0 < 120
         time.sleep(0.01)
-    time.sleep(np.random.default_rng(seed).uniform(0.0, 0.5))
+    # a quiet machine writes this image in about 0.3 s: kill within the first 0.1 s of it
+    time.sleep(np.random.default_rng(seed).uniform(0.0, 0.1))
     if proc.poll() is not None:
         pytest.skip("voxelize finished before the kill (machine too fast for this size)")
     kill(proc)
+    if (out / "image.h5").exists():
+        pytest.skip("the kill landed after the atomic rename (voxelize was writing the .xdmf)")
     left = _leftovers(out, "image.h5")
     assert left, "the temporary file should still be there (it was seen before the kill)"
     for name in left:  # each temporary names the killed writer's host and pid
