@@ -108,28 +108,11 @@ FUZZ = settings(max_examples=150, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 
+@pytest.mark.parametrize("section", ["packing", "voxelize", "analysis", "lbm"])
 @FUZZ
 @given(data=st.data())
-def test_packing_from_mapping_raises_only_config_error(data):
-    _check("packing", data.draw(adversarial("packing")))
-
-
-@FUZZ
-@given(data=st.data())
-def test_voxelize_from_mapping_raises_only_config_error(data):
-    _check("voxelize", data.draw(adversarial("voxelize")))
-
-
-@FUZZ
-@given(data=st.data())
-def test_analysis_from_mapping_raises_only_config_error(data):
-    _check("analysis", data.draw(adversarial("analysis")))
-
-
-@FUZZ
-@given(data=st.data())
-def test_lbm_from_mapping_raises_only_config_error(data):
-    _check("lbm", data.draw(adversarial("lbm")))
+def test_from_mapping_raises_only_config_error(section, data):
+    _check(section, data.draw(adversarial(section)))
 
 
 # --- crashes the fuzzing found, kept as explicit cases ----------------------------------------
