@@ -1,5 +1,5 @@
-# The paper-like study at the size of one 2-core machine (not run to the end yet: on the shared,
-# loaded machine the packing alone ran 52 min and one fine stayed wedged; docs/workflow.md):
+# The paper-like study at the size of one 2-core machine (docs/workflow.md, "Paper-like study
+# on one machine", has its wall time and results):
 #
 #   snakemake --cores 2 --configfile config/paper_small.yaml
 #
@@ -28,16 +28,17 @@ packing:
       count: 59200               # 6e4 spheres in all, not 1e5: docs/workflow.md
       radius: {law: power, exponent: -3.0, min: 1.0, max: 5.0}   # fines up to 10 um did
                                  # not fit into a converged framework (insertion refused)
-      sigma_max: 0.02            # <= the grains' value (a grain-fine pair must satisfy both)
+      sigma_max: 0.05            # the grains' value: with 0.02 a few fines stayed wedged
+                                 # between grains beyond their window (docs/workflow.md)
   neighbour: {skin: 2.0}
   engine:
     history_every: 50
   protocol:
+    # No radius aid in any stage: every sphere keeps its drawn radius (with the aid on, the
+    # grains lost 3.7 % of their solid volume; docs/workflow.md).
     - name: framework            # the grains alone, loose (nominal solid fraction 0.43)
       until: converged
       max_steps: 30000
-      radius_rate: 1.0e-4
-      radius_bound: 0.03
     - name: clogging             # fines into the pores (overlaps up to 0.25 resolved by the
                                  # dynamics); grains frozen; a fine stops where it first touches
                                  # a grain (attach_to), more often in throats and at contacts
@@ -47,20 +48,14 @@ packing:
       attach_to: {fines: [grains]}
       random_force: 0.3
       damping: 10.0
-      radius_rate: 1.0e-3
-      radius_patience: 200
-      radius_bound: 0.05
       until: max_steps           # ~60 % attached by then; the rest are pulled onto their
       max_steps: 2000            # nearest partner in the next stage
     - name: compaction           # everything mobile, the box shrunk to a low porosity, relaxed
-                                 # into the windows (radius aid: wedged spheres shrink <= 5 %)
+                                 # into the windows
       compaction: {mode: box, target_solid_fraction: 0.74, rate: 3.0e-4}
       until: converged
       max_steps: 20000
       stagnation_window: 4000
-      radius_rate: 1.0e-3
-      radius_patience: 200
-      radius_bound: 0.05
 
 voxelize:
   voxel_size: [1.0, 0.5, 0.25]
@@ -74,13 +69,17 @@ analysis: {s2_r_max: 40.0}
 subvolumes:
   flow: [186, 186, 186, 234, 234, 234]   # a (48 um)^3 cube at the region's centre: 48^3, 96^3
                                          # and 192^3 voxels; it holds pieces of several grains
+  rev_edges: [24, 48, 84]        # representative volume: cubes from the flow cube's corner, the
+  rev_resolution: 1.0            # largest up to the region's edge, at h = 1 um (the 48 um one
+                                 # is the flow cube itself)
 
 lbm:
   axis: [x, y, z]
   precision: float32             # ~2x the float64 update rate (docs/lbm.md)
   tolerance: 1.0e-4
   max_steps: 20000
-  bounce_back: cli               # interpolated; halfway on the same images: docs/workflow.md
+  bounce_back: [cli, halfway]    # interpolated (the study's k), halfway beside it on the same
+                                 # flow images
 
 report:
   render_resolution: 1.0

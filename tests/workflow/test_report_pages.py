@@ -142,3 +142,38 @@ def test_the_summary_table_puts_the_key_columns_first(pages):
                           "mf_specific_surface", "specific_surface_continuum", "mf_euler_density"]
     assert header[7:11] == ["k_darcy_x", "k_darcy_y", "converged_x", "converged_y"]
     assert header.index("steps_x") > header.index("tortuosity_y")
+
+
+def test_a_second_bounce_back_scheme_gets_its_own_k_columns_and_lines(tmp_path):
+    """k of the study's scheme (bouzidi) and of halfway beside it: the summary holds both,
+    the first page labels each column with its scheme, names the run that did not converge,
+    and the figure against h draws both."""
+    pairs = []
+    for h, (phi, surface, euler) in ANALYSIS.items():
+        path = tmp_path / f"analysis_{h:g}.json"
+        path.write_text(json.dumps({"voxel_size": h, "porosity": phi, "mf_specific_surface": surface,
+                                    "mf_euler_density": euler}))
+        pairs.append(f"analysis:base:{h:g}={path}")
+        for scheme, k in (("bouzidi", 0.50 + h / 10), ("halfway", 0.45 + h / 10)):
+            path = tmp_path / f"permeability_{h:g}_{scheme}.json"
+            path.write_text(json.dumps({"axis": "x", "voxel_size": h, "k_darcy": k, "percolating": True,
+                                        "converged": not (scheme == "halfway" and h == 1.0),
+                                        "lbm_bounce_back": scheme}))
+            pairs.append(f"permeability:base:{h:g}:x{':halfway' if scheme == 'halfway' else ''}={path}")
+    _run("summary.py", *pairs, "--tsv", tmp_path / "summary.tsv", "--html", tmp_path / "summary.html")
+    with open(tmp_path / "summary.tsv", newline="") as fh:
+        header = next(csv.reader(fh, delimiter="\t"))
+    assert header[5:7] == ["k_darcy_x", "k_darcy_x_halfway"]
+    _run("headline.py", tmp_path / "summary.tsv", "-o", tmp_path / "headline.html")
+    parser = Cells()
+    parser.feed((tmp_path / "headline.html").read_text())
+    titles, *rows = parser.rows
+    assert [c[0] for c in titles][-2:] == ["kx bouzidi (D)", "kx halfway (D)"]
+    by_h = {float(r[0][1]): r for r in rows if r[0][1] is not None}
+    for h in ANALYSIS:
+        assert [float(c[1]) for c in by_h[h][-2:]] == [0.50 + h / 10, 0.45 + h / 10]
+    text = (tmp_path / "headline.html").read_text()
+    assert "h = 1 µm along x (halfway): step cap (of 6 runs)" in text
+    assert "k<sub>x</sub> halfway: " in text
+    _run("plot_vs_resolution.py", tmp_path / "summary.tsv", "-o", tmp_path / "vs_h.png")
+    assert (tmp_path / "vs_h.png").stat().st_size > 10_000

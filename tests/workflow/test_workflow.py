@@ -67,12 +67,15 @@ def expected_counts(study):
     flow = study.get("subvolumes", {}).get("flow")
     if flow:
         counts["voxelize_flow_subvolume"] = images
+    schemes = study["lbm"].get("bounce_back", [])
+    if isinstance(schemes, list) and len(schemes) > 1:  # each further one beside the first
+        counts["permeability_bounce_back"] = images * axes * (len(schemes) - 1)
     # representative volume: by default three cubes, one of which is the flow sub-volume
-    # (or the whole box) and reuses its run; none when the box shrinks (its size is known
-    # only after the packing)
+    # (or the whole image) and reuses its run; none when the box shrinks and no
+    # voxelize.region is given (the image is known only after the packing)
     box_shrinks = any((stage.get("compaction") or {}).get("mode") == "box"
                       for stage in study["packing"].get("protocol", []))
-    if not box_shrinks:
+    if not box_shrinks or study["voxelize"].get("region"):
         counts["plot_representative_volume"] = 1
         counts["rev_subvolume"] = 2 * variants
         counts["rev_permeability"] = 2 * variants * axes
@@ -156,6 +159,12 @@ def _tiny_study(**changes):
      "analysis.measures: got ['porosity', 's2']; allowed: a list including porosity, s2, chords, psd",
      marks=pytest.mark.slow),
     ({"lbm.tolerance": -1.0}, "lbm.tolerance: got -1.0"),
+    ({"lbm.bounce_back": ["halfway", "halfway"]},
+     "lbm.bounce_back: got ['halfway', 'halfway']; allowed: distinct schemes"),
+    pytest.param({"lbm.bounce_back": ["halfway", "bounzidi"]}, "lbm.bounce_back: got 'bounzidi'",
+                 marks=pytest.mark.slow),
+    pytest.param({"lbm.bounce_back": []}, "lbm.bounce_back: got []; allowed: a no-slip scheme or a "
+                 "non-empty list", marks=pytest.mark.slow),
     # whole-study geometry: each passed the dry run once and failed only after the packer ran
     ({"voxelize.voxel_size": [50.0]},
      "voxelize.voxel_size: got 50.0; allowed: at most the region's smallest edge 40.0 µm"),
@@ -397,6 +406,31 @@ def test_long_jobs_run_resumable_and_interpolated_bounce_back_gets_the_packing(t
     lbm_config = json.loads(section.split("write_section.py ", 1)[1].split(" -o ")[0].strip("'"))["lbm"]
     assert lbm_config["checkpoint_every"] == 1000  # the workflow's default (the CLI's is 0)
     assert lbm_config["bounce_back"] == bounce_back
+
+
+def test_a_second_bounce_back_scheme_runs_on_the_same_flow_images_beside_the_first(tmp_path):
+    """lbm.bounce_back [bouzidi, halfway]: the study's runs use the first scheme (lbm.yaml),
+    each axis and h also runs halfway on the same flow image into bounce_back_halfway/, with a
+    checkpoint of its own, and the summary reads both."""
+    study = _tiny_study(**{"lbm.bounce_back": ["bouzidi", "halfway"]})
+    (tmp_path / "study.yaml").write_text(yaml.safe_dump(study, sort_keys=False))
+    result = snakemake("--dry-run", "--printshellcmds", "--configfile", "study.yaml", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr + result.stdout
+    lbm = [line for line in result.stdout.splitlines() if "-m lbm" in line and "/rev" not in line]
+    beside = [c for c in lbm if "--bounce-back" in c]
+    assert len(lbm) == 4 and len(beside) == 2
+    for h in ("2", "1"):
+        command = next(c for c in beside if f"results/tiny/base/h{h}/image.h5" in c)
+        assert "--bounce-back halfway" in command
+        assert f"-o results/tiny/base/h{h}/bounce_back_halfway/permeability_x.json" in command
+        assert f"checkpoints/tiny/base/h{h}/bounce_back_halfway/permeability_x/checkpoint.h5" in command
+    for command in lbm:  # bouzidi needs the spheres, halfway not
+        assert ("--packing results/tiny/base/packing.h5" in command) == ("--bounce-back" not in command)
+    section = next(line for line in result.stdout.splitlines() if "write_section.py" in line and '"lbm"' in line)
+    assert json.loads(section.split("write_section.py ", 1)[1].split(" -o ")[0].strip("'"))["lbm"][
+        "bounce_back"] == "bouzidi"
+    summary = next(line for line in result.stdout.splitlines() if "summary.py" in line)
+    assert "permeability:base:1:x:halfway=results/tiny/base/h1/bounce_back_halfway/permeability_x.json" in summary
 
 
 def test_image_study_end_to_end(tmp_path):

@@ -265,26 +265,42 @@ WORKFLOW_STAGE_DEFAULTS = {"lbm": {"checkpoint_every": LBM_CHECKPOINT_EVERY}}
 # need more is analysed block by block (analysis.memory, docs/analysis.md).
 if not {"memory", "memory_limit_gib"} & set(config["analysis"]):
     WORKFLOW_STAGE_DEFAULTS["analysis"] = {"memory": config["resources"]["analysis"]["mem_mb"]}
-STAGE_SECTIONS = {stage: resolve_stage_section(
-                      stage, {**WORKFLOW_STAGE_DEFAULTS.get(stage, {}), **config[stage]})
-                  for stage in ("voxelize", "analysis", "lbm")}
 
 
 def _as_list(value):
     return list(value) if isinstance(value, (list, tuple)) else [value]
 
 
+# `lbm.bounce_back` may list several schemes: the first is the study's (permeability_<axis>.json),
+# each further one runs on the same flow images beside it (bounce_back_<scheme>/).
+_LBM_SECTION = {**WORKFLOW_STAGE_DEFAULTS["lbm"], **config["lbm"]}
+_BOUNCE_BACK_LIST = _as_list(_LBM_SECTION.pop("bounce_back")) if "bounce_back" in config["lbm"] else []
+if "bounce_back" in config["lbm"] and not _BOUNCE_BACK_LIST:
+    raise ConfigError("lbm.bounce_back", config["lbm"]["bounce_back"],
+                      "a no-slip scheme or a non-empty list of them (the first is the study's)")
+STAGE_SECTIONS = {stage: resolve_stage_section(
+                      stage, {**WORKFLOW_STAGE_DEFAULTS.get(stage, {}), **config[stage]})
+                  for stage in ("voxelize", "analysis")}
+STAGE_SECTIONS["lbm"] = resolve_stage_section(
+    "lbm", {**_LBM_SECTION, **({"bounce_back": _BOUNCE_BACK_LIST[0]} if _BOUNCE_BACK_LIST else {})})
+COMPARED_BOUNCE_BACKS = [resolve_stage_section("lbm", {**_LBM_SECTION, "bounce_back": scheme})["bounce_back"]
+                         for scheme in _BOUNCE_BACK_LIST[1:]]
+if len({STAGE_SECTIONS["lbm"]["bounce_back"], *COMPARED_BOUNCE_BACKS}) != len(_BOUNCE_BACK_LIST or [0]):
+    raise ConfigError("lbm.bounce_back", config["lbm"]["bounce_back"], "distinct schemes")
+
+
 def _resolution_name(voxel_size):
     return f"{float(voxel_size):g}"
 
 
-LBM_NEEDS_PACKING = STAGE_SECTIONS["lbm"]["bounce_back"] != "halfway"  # exact wall positions
+LBM_NEEDS_PACKING = any(scheme != "halfway" for scheme in  # exact wall positions
+                        [STAGE_SECTIONS["lbm"]["bounce_back"], *COMPARED_BOUNCE_BACKS])
 if IMAGE_STUDY:  # the scan's voxel size, then its coarsened copies
     SCAN_FACTORS = {_resolution_name(SCAN.voxel_size * f): f for f in (1, *SCAN.coarsen)}
     RESOLUTIONS = list(SCAN_FACTORS)
     STAGE_SECTIONS["image"] = SCAN.to_dict()
     if LBM_NEEDS_PACKING:
-        raise ConfigError("lbm.bounce_back", STAGE_SECTIONS["lbm"]["bounce_back"],
+        raise ConfigError("lbm.bounce_back", config["lbm"]["bounce_back"],
                           "halfway in an image study (a scan has no spheres to cast exact "
                           "wall distances from)")
 else:
@@ -424,20 +440,24 @@ if IMAGE_STUDY:
 else:
     check_study_geometry(VARIANTS, STAGE_SECTIONS["voxelize"], RESOURCES["lbm"]["tasks"])
 def _rev_frame():
-    """Where the representative-volume cubes start and the extent they must fit in:
-    (origin, base edge, extent) in µm, or None when the extent is known only after the run
-    (a shrinking box)."""
+    """Where the representative-volume cubes start and the image they must fit in:
+    (origin, base edge, image) in µm, the image as [x0, y0, z0, x1, y1, z1] (the scan, the
+    voxelize.region or the box), or None when the image is known only after the run (a
+    shrinking box without a voxelize.region)."""
+    region = None if IMAGE_STUDY else STAGE_SECTIONS["voxelize"]["region"]
     if IMAGE_STUDY:
-        extent = [n * SCAN.voxel_size for n in open_scan(SCAN).shape]
+        image = [0.0, 0.0, 0.0, *(n * SCAN.voxel_size for n in open_scan(SCAN).shape)]
+    elif region:
+        image = [float(v) for v in region]
     else:
         packing = next(iter(VARIANTS.values()))
         if _shrinking_stages(packing):
             return None
-        extent = list(packing["box"])
+        image = [0.0, 0.0, 0.0, *map(float, packing["box"])]
     if FLOW_REGION:
         return (list(FLOW_REGION[:3]), min(FLOW_REGION[i + 3] - FLOW_REGION[i] for i in range(3)),
-                extent)
-    return [0.0, 0.0, 0.0], min(extent), extent
+                image)
+    return image[:3], min(image[i + 3] - image[i] for i in range(3)), image
 
 
 def _rev_edges(frame):
@@ -447,15 +467,15 @@ def _rev_edges(frame):
     if edges is not None:
         if edges and frame is None:
             raise ConfigError("subvolumes.rev_edges", edges, "[] or null when the packing "
-                              "box shrinks (compaction mode box): its size is known only "
-                              "after the run")
+                              "box shrinks (compaction mode box) and no voxelize.region "
+                              "is given: the image is known only after the run")
         return [float(e) for e in edges]
     if frame is None:
         return []
-    origin, base, extent = frame
+    origin, base, image = frame
     factors = (0.5, 1.0, 2.0) if FLOW_REGION else (0.25, 0.5, 1.0)
     return [f * base for f in factors
-            if all(o + f * base <= e + 1e-9 for o, e in zip(origin, extent))]
+            if all(o + f * base <= e + 1e-9 for o, e in zip(origin, image[3:]))]
 
 
 def _rev_resolution():
@@ -535,6 +555,7 @@ wildcard_constraints:
     variant=_alternatives(VARIANTS),
     resolution=_alternatives(RESOLUTIONS),
     axis=_alternatives(FLOW_AXES),
+    scheme=_alternatives(COMPARED_BOUNCE_BACKS) if COMPARED_BOUNCE_BACKS else "(?!)",
     stage="voxelize|analysis|lbm|image",
 
 
@@ -590,6 +611,8 @@ def all_targets():
             targets.append(f"{base}/h{h}/slices.png")
             targets += [f"{base}/h{h}/plots/analysis_{figure}.png" for figure in ANALYSIS_FIGURES]
             targets += [f"{base}/h{h}/permeability_{axis}.json" for axis in FLOW_AXES]
+            targets += [f"{base}/h{h}/bounce_back_{scheme}/permeability_{axis}.json"
+                        for scheme in COMPARED_BOUNCE_BACKS for axis in FLOW_AXES]
     if REV_EDGES:
         targets.append(f"results/{STUDY}/plots/representative_volume.png")
     targets.append(f"results/{STUDY}/headline.html")
@@ -616,8 +639,7 @@ def rev_permeability(study, variant, edge, axis):
     REV_EDGES): the flow run itself when the cube is the flow sub-volume (or, without one,
     the whole image), else the cube's own run."""
     region = rev_region(REV_EDGES[edge])
-    whole = REV_FRAME[0] == [0.0, 0.0, 0.0] and all(
-        abs(r - e) < 1e-9 for r, e in zip(region[3:], REV_FRAME[2]))
+    whole = all(abs(r - e) < 1e-9 for r, e in zip(region, REV_FRAME[2]))
     base = f"results/{study}/{variant}/h{REV_RESOLUTION}"
     if (FLOW_REGION and all(abs(a - b) < 1e-9 for a, b in zip(region, FLOW_REGION))) or (
             not FLOW_REGION and whole):
@@ -635,7 +657,7 @@ def summary_inputs(wildcards):
     """Per variant its packing (convergence state) and the exact surface of its spheres
     (when the images are the whole box) and, per resolution, the analysis table
     (which carries the image's voxel and continuum solid fractions) and the permeability
-    along every axis."""
+    along every axis, with every scheme of lbm.bounce_back."""
     inputs = {}
     for variant in VARIANTS:
         if not IMAGE_STUDY:
@@ -647,4 +669,7 @@ def summary_inputs(wildcards):
             inputs[f"analysis:{variant}:{h}"] = f"{base}/analysis.json"
             for axis in FLOW_AXES:
                 inputs[f"permeability:{variant}:{h}:{axis}"] = f"{base}/permeability_{axis}.json"
+                for scheme in COMPARED_BOUNCE_BACKS:
+                    inputs[f"permeability:{variant}:{h}:{axis}:{scheme}"] = (
+                        f"{base}/bounce_back_{scheme}/permeability_{axis}.json")
     return inputs

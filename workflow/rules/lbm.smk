@@ -1,6 +1,7 @@
 """Permeability by Lattice-Boltzmann, per image and flow axis; one job per variant (the
 rendered resolution, the first axis) also writes the velocity field (flow_AXIS.h5 with its
-.xdmf sidecar for ParaView)."""
+.xdmf sidecar for ParaView). Every further scheme of `lbm.bounce_back` runs on the same flow
+images (bounce_back_SCHEME/permeability_AXIS.json)."""
 
 PERMEABILITY_PARAMS = dict(
     numba_threads=lambda wildcards, threads, resources: numba_threads_per_rank(
@@ -37,10 +38,12 @@ rule permeability:
     params:
         **PERMEABILITY_PARAMS,
         flow="",
+        bounce_back="",
     shell:
         "NUMBA_NUM_THREADS={params.numba_threads} {params.resumable} {params.ckpt} -- "
         "{resources.mpi} -n {resources.tasks} python -m mpi4py -m lbm {input.image} "
         "--axis {wildcards.axis} --config {input.config} {params.packing} {params.flow} "
+        "{params.bounce_back} "
         "-o {output.permeability} > {log} 2>&1"
 
 
@@ -52,9 +55,22 @@ use rule permeability as permeability_with_flow with:
     params:
         **PERMEABILITY_PARAMS,
         flow=lambda wildcards, output: f"--flow {output.flow}",
+        bounce_back="",
     wildcard_constraints:
         resolution=re.escape(FLOW_FIELD_RESOLUTION),
         axis=re.escape(FLOW_FIELD_AXIS),
 
 
 ruleorder: permeability_with_flow > permeability
+
+
+use rule permeability as permeability_bounce_back with:
+    output:
+        permeability="results/{study}/{variant}/h{resolution}/bounce_back_{scheme}/permeability_{axis}.json",
+    log:
+        "logs/{study}/{variant}/h{resolution}/bounce_back_{scheme}/permeability_{axis}.log",
+    params:
+        ckpt=checkpoint_file("{study}/{variant}/h{resolution}/bounce_back_{scheme}/permeability_{axis}"),
+        bounce_back="--bounce-back {scheme}",
+        packing=lambda wildcards, input: (f"--packing {input.packing}"
+                                          if LBM_NEEDS_PACKING and wildcards.scheme != "halfway" else ""),

@@ -15,10 +15,11 @@ import json
 import math
 
 from report_tables import (
-    AXES,
     CONVERGED_WITHIN,
     by_resolution,
     flag,
+    k_label,
+    k_runs,
     lbm_state,
     number,
     read_rev,
@@ -119,9 +120,9 @@ def _against_reference(row, axes, reference):
 
 def variant_section(variant, rows, rev, flow_region, rev_resolution, reference):
     """The HTML of one variant: its table and the sentences on convergence."""
-    axes = [a for a in AXES if any(r.get(f"k_darcy_{a}", "") != "" for r in rows)]
+    axes = k_runs(rows)  # flow axes; with further bounce-back schemes also "x_halfway" etc.
     header = ("<tr><th>h (µm)</th>" + "".join(f"<th>{title}</th>" for _, title in COLUMNS)
-              + "".join(f"<th>k<sub>{a}</sub> (D)</th>" for a in axes) + "</tr>")
+              + "".join(f"<th>{k_label(rows, a)} (D)</th>" for a in axes) + "</tr>")
     body = []
     for row in rows:
         body.append(f"<tr><td data-value='{number(row['voxel_size'])!r}'>{number(row['voxel_size']):g}</td>"
@@ -154,7 +155,9 @@ def variant_section(variant, rows, rev, flow_region, rev_resolution, reference):
     states = {(number(r["voxel_size"]), a): lbm_state(r, a) for r in rows for a in axes}
     bad = {key: s for key, s in states.items() if s != "converged"}
     sentences.append(f"LBM: all {len(states)} runs converged." if not bad else
-                     "LBM: " + "; ".join(f"h = {hh:g} µm along {a}: {s}" for (hh, a), s in bad.items())
+                     "LBM: " + "; ".join(f"h = {hh:g} µm along {a.replace('_', ' (', 1)}"
+                                         + (")" if "_" in a else "") + f": {s}"
+                                         for (hh, a), s in bad.items())
                      + f" (of {len(states)} runs).")
     region = ("the flow sub-volume [" + ", ".join(f"{v:g}" for v in flow_region[:3]) + "]–["
               + ", ".join(f"{v:g}" for v in flow_region[3:]) + "] µm") if flow_region else "the whole image"
@@ -164,7 +167,7 @@ def variant_section(variant, rows, rev, flow_region, rev_resolution, reference):
     sentences.append(f"k is computed in {region}{flow_porosity}; porosity, S<sub>V</sub> and "
                      "χ<sub>V</sub> of the whole image.")
     labels = [(c, t.split(" (")[0]) for c, t in COLUMNS]
-    for column, label in labels + [(f"k_darcy_{a}", f"k<sub>{a}</sub>") for a in axes]:
+    for column, label in labels + [(f"k_darcy_{a}", k_label(rows, a)) for a in axes]:
         sentences.append(_convergence_in_h(rows, column, label) + ".")
     for axis in axes:
         runs = rev.get(axis)
@@ -178,7 +181,7 @@ def variant_section(variant, rows, rev, flow_region, rev_resolution, reference):
                                   next(fit.note for fit in fits.values() if len(fit.h) == used))
                      + ".")
     if reference:
-        sentences.append(_against_reference(last, axes, reference))
+        sentences.append(_against_reference(last, [a for a in axes if "_" not in a], reference))
     return (f"<h4>Variant {html.escape(variant)}</h4>"
             "<table class='headline' style='border-collapse:collapse;font:13px sans-serif' "
             f"border='1' cellpadding='4'><thead>{header}</thead><tbody>{''.join(body)}</tbody></table>"

@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from report_tables import AXES, by_resolution, number, read_rows, variants
+from report_tables import AXES, by_resolution, k_runs, number, read_rows, variants
 
 from analysis.resolution import FINEST, extrapolate_to_zero
 
@@ -25,7 +25,7 @@ PANELS = (
     ("specific surface S_V (1/µm)", {"mf_specific_surface": ""}, "specific_surface_continuum", False),
     ("integral of mean curvature per volume M_V (1/µm²)", {"mf_mean_curvature_density": ""}, None, False),
     ("Euler density χ_V (1/µm³)", {"mf_euler_density": ""}, None, False),
-    ("permeability k (D)", {f"k_darcy_{a}": a for a in AXES}, None, False),
+    ("permeability k (D)", None, None, False),  # one line per flow axis and bounce-back scheme
     ("tortuosity τ", {f"tortuosity_{a}": a for a in AXES}, None, False),
 )
 MARKERS = {"": "o", "x": "o", "y": "s", "z": "^"}
@@ -51,8 +51,10 @@ def draw_panel(ax, rows, title, columns, continuum, one_minus, reference):
             if not np.isfinite(values).any():
                 continue
             drawn = True
-            name = variant + (f", {axis}" if axis else "")
-            ax.plot(h, values, marker=MARKERS[axis], color=colour, linestyle="-", label=name)
+            axis, _, scheme = axis.partition("_")  # "x_halfway": a further bounce-back scheme
+            name = variant + (f", {axis}" if axis else "") + (f" {scheme}" if scheme else "")
+            ax.plot(h, values, marker=MARKERS[axis], color=colour, linestyle=":" if scheme else "-",
+                    label=name)
             fit = extrapolate_to_zero(h, values)
             if fit.available:
                 grid = np.array([0.0, max(fit.h)])
@@ -93,6 +95,7 @@ def main():
     reference = json.loads(args.reference)
     fig, axes = plt.subplots(2, 3, figsize=(14, 8.2), constrained_layout=True)
     for ax, (title, columns, continuum, one_minus) in zip(axes.flat, PANELS):
+        columns = columns or {f"k_darcy_{s}": s for s in k_runs(rows)}
         draw_panel(ax, rows, title, columns, continuum, one_minus, reference)
         if title.startswith(("permeability", "tortuosity")):
             title = f"{title}\nin {_region_text(args.flow_region)}"

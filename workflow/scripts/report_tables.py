@@ -46,6 +46,26 @@ def lbm_state(row, axis):
     return "converged" if flag(row.get(f"converged_{axis}")) else "step cap"
 
 
+def k_runs(rows):
+    """The suffixes of the k columns of the rows: each flow axis with the study's bounce-back
+    scheme (``x``), then each axis with every scheme run beside it (``x_halfway``)."""
+    present = {c.removeprefix("k_darcy_") for r in rows for c, v in r.items()
+               if c.startswith("k_darcy_") and v != ""}
+    primary = [a for a in AXES if a in present]
+    return primary + sorted(present - set(primary), key=lambda s: (s.partition("_")[2], s))
+
+
+def k_label(rows, suffix):
+    """``k<sub>x</sub>``, with the bounce-back scheme when the rows hold more than one."""
+    axis, _, scheme = suffix.partition("_")
+    label = f"k<sub>{axis}</sub>"
+    if any("_" in s for s in k_runs(rows)):
+        scheme = scheme or next((r.get(f"lbm_bounce_back_{axis}") for r in rows
+                                 if r.get(f"lbm_bounce_back_{axis}")), "")
+        label += f" {scheme}"
+    return label
+
+
 def variants(rows):
     """The variants of the rows, in order of first appearance."""
     return list(dict.fromkeys(r["variant"] for r in rows))

@@ -4,7 +4,8 @@ Inputs are ``kind:variant[:h[:axis]]=path`` pairs, kind ``packing`` (packing.h5 
 its convergence state, ``packing_*`` columns), ``surface`` (continuum_surface.json of the
 variant: the exact surface of its spheres, ``specific_surface_continuum``), ``analysis`` (analysis.json: every key,
 including the image's voxel and continuum solid fractions) or ``permeability``
-(permeability_<axis>.json: every key suffixed with ``_<axis>``). The analysis rows come from
+(permeability_<axis>.json: every key suffixed with ``_<axis>``; with a fourth name part, the
+bounce-back scheme of a run beside the study's, ``_<axis>_<scheme>``). The analysis rows come from
 ``analysis.summarize``; this script adds the variant, its packing's convergence and the
 permeability columns. Writes a TSV (for tools) and an HTML table (for the report); both put
 the columns a reader looks for first (KEY_COLUMNS), every other after.
@@ -47,11 +48,11 @@ def collect(pairs):
             surface = json.loads(open(path).read())
             per_variant[variant]["specific_surface_continuum"] = surface["specific_surface"]
             continue
-        resolution, *axis = resolution_axis
+        resolution, *axis_scheme = resolution_axis
         if kind == "analysis":
             analysis_paths[variant][float(resolution)] = path
         elif kind == "permeability":
-            permeability_paths[(variant, float(resolution))][axis[0]] = path
+            permeability_paths[(variant, float(resolution))]["_".join(axis_scheme)] = path
         else:
             raise SystemExit(f"unknown input kind {kind!r} in {pair!r}")
     rows = []
@@ -59,20 +60,25 @@ def collect(pairs):
         for row in summarize([by_h[h] for h in sorted(by_h)]):
             h = float(row["voxel_size"])
             row = {"variant": variant, **per_variant.get(variant, {}), **row}
-            for axis, path in sorted(permeability_paths[(variant, h)].items()):
+            for suffix, path in sorted(permeability_paths[(variant, h)].items()):
                 result = json.loads(open(path).read())
                 if not math.isclose(result["voxel_size"], h, rel_tol=1e-9):
                     raise SystemExit(f"{path}: voxel_size {result['voxel_size']} but the "
                                      f"analysis of the same resolution says {h}")
-                row.update({f"{key}_{axis}": value for key, value in result.items()
+                row.update({f"{key}_{suffix}": value for key, value in result.items()
                             if key not in PERMEABILITY_SHARED + NOT_TABULATED})
             rows.append(row)
     return sorted(rows, key=lambda r: (r["variant"], -float(r["voxel_size"])))
 
 
 def columns(rows):
-    """KEY_COLUMNS first (those present), then every other key in first-seen order."""
-    seen = dict.fromkeys(c for c in KEY_COLUMNS if any(c in r for r in rows))
+    """KEY_COLUMNS first (those present; k of the further bounce-back schemes right after the
+    study's), then every other key in first-seen order."""
+    key = [c for c in KEY_COLUMNS if any(c in r for r in rows)]
+    further_k = [c for c in dict.fromkeys(c for r in rows for c in r)
+                 if c.startswith("k_darcy_") and c not in key]
+    after_k = max((i + 1 for i, c in enumerate(key) if c.startswith("k_darcy_")), default=len(key))
+    seen = dict.fromkeys(key[:after_k] + further_k + key[after_k:])
     for row in rows:
         seen.update(dict.fromkeys(row))
     return list(seen)
@@ -97,7 +103,7 @@ def write_html(rows, names, path):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("inputs", nargs="+", help="kind:variant:h[:axis]=path")
+    parser.add_argument("inputs", nargs="+", help="kind:variant:h[:axis[:scheme]]=path")
     parser.add_argument("--tsv", required=True)
     parser.add_argument("--html", required=True)
     args = parser.parse_args()
