@@ -12,7 +12,7 @@
 study: paper_small
 
 packing:
-  box: [520, 520, 520]           # periodic; the compaction shrinks it to 427.8 um, which stays
+  box: [520, 520, 520]           # periodic; the compaction shrinks it to 435.2 um, which stays
                                  # above 2 (2 r_max + skin) = 404 um (minimum image)
   walls: [false, false, false]
   seed: 1
@@ -25,7 +25,7 @@ packing:
       sigma_max: 0.05
       mass: linear
     fines:
-      count: 59200               # 6e4 spheres in all, not 1e5: docs/workflow.md
+      count: 99200               # 1e5 spheres in all
       radius: {law: power, exponent: -3.0, min: 1.0, max: 5.0}   # fines up to 10 um did
                                  # not fit into a converged framework (insertion refused)
       sigma_max: 0.05            # the grains' value: with 0.02 a few fines stayed wedged
