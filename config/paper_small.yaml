@@ -7,7 +7,7 @@
 # (grains 10-100 um, fines 1-5 um), a paper-like protocol (a grain framework, fines inserted
 # into its pores that attach to grain surfaces while the grains are frozen, then a box
 # compaction of everything to a low porosity), images at h = 1, 0.5 and 0.25 um, LBM along
-# x, y and z in one (48 um)^3 flow cube at every resolution. Sizes, the measurements behind
+# x, y and z in one (40 um)^3 flow cube at every resolution. Sizes, the measurements behind
 # them and the results: docs/workflow.md, "Paper-like study on one machine". Lengths in um.
 study: paper_small
 
@@ -60,17 +60,18 @@ packing:
 voxelize:
   voxel_size: [1.0, 0.5, 0.25]
   region: [150, 150, 150, 270, 270, 270]   # the analysed (120 um)^3 cube: 120^3, 240^3 and
-                                           # 480^3 voxels (the whole box at 0.25 um: 1730^3)
+                                           # 480^3 voxels (the whole box at 0.25 um: 1741^3)
   crop: true                     # required with a box compaction (the final box is known only
                                  # after the run); the region's edges divide every h anyway
 
 analysis: {s2_r_max: 40.0}
 
 subvolumes:
-  flow: [186, 186, 186, 234, 234, 234]   # a (48 um)^3 cube at the region's centre: 48^3, 96^3
-                                         # and 192^3 voxels; it holds pieces of several grains
-  rev_edges: [24, 48, 84]        # representative volume: cubes from the flow cube's corner, the
-  rev_resolution: 1.0            # largest up to the region's edge, at h = 1 um (the 48 um one
+  flow: [190, 190, 190, 230, 230, 230]   # a (40 um)^3 cube at the region's centre: 40^3, 80^3
+                                         # and 160^3 voxels; it holds pieces of several grains
+                                         # (a 48 um cube made the study run over 60 min)
+  rev_edges: [20, 40, 80]        # representative volume: cubes from the flow cube's corner, the
+  rev_resolution: 1.0            # largest up to the region's edge, at h = 1 um (the 40 um one
                                  # is the flow cube itself)
 
 lbm:
