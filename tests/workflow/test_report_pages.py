@@ -3,6 +3,7 @@ the numbers on the page are those of the inputs and every run is labelled with i
 import csv
 import json
 import math
+import re
 import subprocess
 import sys
 from html.parser import HTMLParser
@@ -168,11 +169,14 @@ def test_a_second_bounce_back_scheme_gets_its_own_k_columns_and_lines(tmp_path):
     parser = Cells()
     parser.feed((tmp_path / "headline.html").read_text())
     titles, *rows = parser.rows
-    assert [c[0] for c in titles][-2:] == ["kx bouzidi (D)", "kx halfway (D)"]
+    assert [c[0] for c in titles][-1] == "kx (D)bouzidi; below: halfway"  # one column per axis
     by_h = {float(r[0][1]): r for r in rows if r[0][1] is not None}
-    for h in ANALYSIS:
-        assert [float(c[1]) for c in by_h[h][-2:]] == [0.50 + h / 10, 0.45 + h / 10]
     text = (tmp_path / "headline.html").read_text()
+    beside = re.findall(r"<small data-scheme='halfway' data-value='([^']+)'(?: data-state='([^']+)')?>", text)
+    for (h, cells), (value, state) in zip(sorted(by_h.items(), reverse=True), beside):
+        assert float(cells[-1][1]) == 0.50 + h / 10  # bouzidi, the study's scheme
+        assert float(value) == 0.45 + h / 10 and state == ("step cap" if h == 1.0 else "converged")
+    assert len(beside) == len(ANALYSIS) + 1  # and its extrapolation to h -> 0
     assert "h = 1 µm along x (halfway): step cap (of 6 runs)" in text
     assert "k<sub>x</sub> halfway: " in text
     _run("plot_vs_resolution.py", tmp_path / "summary.tsv", "-o", tmp_path / "vs_h.png")

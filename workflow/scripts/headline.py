@@ -53,10 +53,22 @@ def _cell(value, error=None, extra="", **attrs):
     return f"<td{text}>{html.escape(_format(value, error))}{extra}</td>"
 
 
-def _k_cell(row, axis):
-    """k along ``axis`` with the state of its LBM run, coloured by the state."""
+def _beside(value, scheme, state=None, error=None):
+    """A line below a k: the value of a further bounce-back scheme (its exact value in
+    data-value, the scheme in data-scheme, the state of its run in data-state)."""
+    attrs = f" data-scheme='{html.escape(scheme)}'" + (f" data-value='{value!r}'" if math.isfinite(value) else "")
+    attrs += f" data-state='{html.escape(state)}'" if state else ""
+    return (f"<br><small{attrs}>{html.escape(scheme)}: {html.escape(_format(value, error))}"
+            + (f" ({html.escape(state)})" if state else "") + "</small>")
+
+
+def _k_cell(row, axis, beside=()):
+    """k along ``axis`` with the state of its LBM run, coloured by the state; below it, k of
+    each further bounce-back scheme of ``beside`` with the state of its run."""
     state = lbm_state(row, axis)
-    return _cell(number(row.get(f"k_darcy_{axis}")), extra=f" <small>({html.escape(state)})</small>",
+    others = "".join(_beside(number(row.get(f"k_darcy_{axis}_{s}")), s, lbm_state(row, f"{axis}_{s}"))
+                     for s in beside)
+    return _cell(number(row.get(f"k_darcy_{axis}")), extra=f" <small>({html.escape(state)})</small>" + others,
                  data_state=state, style=f"background:{STATE_COLOURS[state]}")
 
 
@@ -120,20 +132,26 @@ def _against_reference(row, axes, reference):
 
 def variant_section(variant, rows, rev, flow_region, rev_resolution, reference):
     """The HTML of one variant: its table and the sentences on convergence."""
-    axes = k_runs(rows)  # flow axes; with further bounce-back schemes also "x_halfway" etc.
+    runs = k_runs(rows)  # flow axes; with further bounce-back schemes also "x_halfway" etc.
+    axes = [a for a in runs if "_" not in a]
+    beside = list(dict.fromkeys(r.partition("_")[2] for r in runs if "_" in r))
+    schemes = (f"<br><small>{html.escape(k_label(rows, axes[0]).split(' ', 1)[1])}; below: "
+               + html.escape(", ".join(beside)) + "</small>") if beside and axes else ""
     header = ("<tr><th>h (µm)</th>" + "".join(f"<th>{title}</th>" for _, title in COLUMNS)
-              + "".join(f"<th>{k_label(rows, a)} (D)</th>" for a in axes) + "</tr>")
+              + "".join(f"<th>k<sub>{a}</sub> (D){schemes}</th>" for a in axes) + "</tr>")
     body = []
     for row in rows:
         body.append(f"<tr><td data-value='{number(row['voxel_size'])!r}'>{number(row['voxel_size']):g}</td>"
                     + "".join(_cell(number(row.get(c))) for c, _ in COLUMNS)
-                    + "".join(_k_cell(row, a) for a in axes) + "</tr>")
+                    + "".join(_k_cell(row, a, beside) for a in axes) + "</tr>")
     h = [number(r["voxel_size"]) for r in rows]
     fits = {c: extrapolate_to_zero(h, [number(r.get(c)) for r in rows])
-            for c in [c for c, _ in COLUMNS] + [f"k_darcy_{a}" for a in axes]}
+            for c in [c for c, _ in COLUMNS] + [f"k_darcy_{a}" for a in runs]}
     body.append("<tr class='extrapolated'><td>h → 0</td>"
                 + "".join(_cell(fits[c].value, fits[c].error) for c, _ in COLUMNS)
-                + "".join(_cell(fits[f"k_darcy_{a}"].value, fits[f"k_darcy_{a}"].error) for a in axes)
+                + "".join(_cell(fits[f"k_darcy_{a}"].value, fits[f"k_darcy_{a}"].error, extra="".join(
+                    _beside(fits[f"k_darcy_{a}_{s}"].value, s, error=fits[f"k_darcy_{a}_{s}"].error)
+                    for s in beside)) for a in axes)
                 + "</tr>")
     last = rows[-1]
     continuum = [1 - number(last.get("solid_fraction_continuum")),
@@ -152,7 +170,7 @@ def variant_section(variant, rows, rev, flow_region, rev_resolution, reference):
     state = _packing_state(last)
     if state:
         sentences.append(f"Packing: {html.escape(state)}.")
-    states = {(number(r["voxel_size"]), a): lbm_state(r, a) for r in rows for a in axes}
+    states = {(number(r["voxel_size"]), a): lbm_state(r, a) for r in rows for a in runs}
     bad = {key: s for key, s in states.items() if s != "converged"}
     sentences.append(f"LBM: all {len(states)} runs converged." if not bad else
                      "LBM: " + "; ".join(f"h = {hh:g} µm along {a.replace('_', ' (', 1)}"
@@ -167,7 +185,7 @@ def variant_section(variant, rows, rev, flow_region, rev_resolution, reference):
     sentences.append(f"k is computed in {region}{flow_porosity}; porosity, S<sub>V</sub> and "
                      "χ<sub>V</sub> of the whole image.")
     labels = [(c, t.split(" (")[0]) for c, t in COLUMNS]
-    for column, label in labels + [(f"k_darcy_{a}", k_label(rows, a)) for a in axes]:
+    for column, label in labels + [(f"k_darcy_{a}", k_label(rows, a)) for a in runs]:
         sentences.append(_convergence_in_h(rows, column, label) + ".")
     for axis in axes:
         runs = rev.get(axis)
@@ -181,10 +199,10 @@ def variant_section(variant, rows, rev, flow_region, rev_resolution, reference):
                                   next(fit.note for fit in fits.values() if len(fit.h) == used))
                      + ".")
     if reference:
-        sentences.append(_against_reference(last, [a for a in axes if "_" not in a], reference))
+        sentences.append(_against_reference(last, axes, reference))
     return (f"<h4>Variant {html.escape(variant)}</h4>"
-            "<table class='headline' style='border-collapse:collapse;font:13px sans-serif' "
-            f"border='1' cellpadding='4'><thead>{header}</thead><tbody>{''.join(body)}</tbody></table>"
+            "<table class='headline' style='border-collapse:collapse;font:12px sans-serif' "
+            f"border='1' cellpadding='3'><thead>{header}</thead><tbody>{''.join(body)}</tbody></table>"
             "<ul style='font:13px sans-serif'>" + "".join(f"<li>{s}</li>" for s in sentences) + "</ul>")
 
 
