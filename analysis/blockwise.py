@@ -47,7 +47,7 @@ from pipeline_common import (
 )
 from voxelize.io import read_image, read_image_header
 
-from . import _kernels, _kernels_blockwise
+from . import _kernels, _kernels_blockwise, _kernels_thickness
 from .blocks import FileSource
 from .checkpoint import (
     analyse_resumable,
@@ -62,7 +62,13 @@ from .config import AnalysisConfig
 from .core import AnalysisResult, memory_estimate
 from .correlation import s2_from_correlation, s2_lags
 from .minkowski import minkowski_from_histogram
-from .poresize import PoreSizeTables, radius_bin_edges, volume_shares
+from .poresize import (
+    PoreSizeTables,
+    radius_bin_edges,
+    squared_distance,
+    thickness_from_squared_radii,
+    volume_shares,
+)
 from .porosity import Connectivity, Porosity
 from .types import lattice_directions, types_from_counts
 from .validation import as_periodic, check_connectivity, check_voxel_size
@@ -681,22 +687,19 @@ def blockwise_psd(source, block, periodic=False, bins=50, budget=None,
     thickness_tables = []
     for lo, hi in _share(source.blocks(thickness_block) if thickness_block else (), comm):
         pore, core = source.read_pore(lo, hi, periodic, 2 * grow, 2 * grow)
-        dist = edt.edt(pore, black_border=False, parallel=threads)
+        dist_sq = squared_distance(pore, no_wrap)
         del pore
         inner = tuple(slice(max(c.start - grow, 0), min(c.stop + grow, n))
-                      for c, n in zip(core, dist.shape))
-        dist = np.ascontiguousarray(dist[inner])
-        chunks = _kernels._n_chunks(dist.shape[0])
-        dist_sq = _kernels.squared_radii(dist, False, chunks)
-        del dist
-        centres, radius_sq = _kernels.distance_ridge(dist_sq, no_wrap, chunks)
-        shape = dist_sq.shape
+                      for c, n in zip(core, dist_sq.shape))
+        dist_sq = np.ascontiguousarray(dist_sq[inner])
+        _kernels_thickness.squared_radii_in_place(dist_sq, False,
+                                                  _kernels._n_chunks(dist_sq.shape[0]))
+        painted = thickness_from_squared_radii(dist_sq, h, no_wrap)
         del dist_sq
-        painted = _kernels.paint_balls(shape, centres, radius_sq, h, no_wrap, chunks)
         own = tuple(slice(c.start - i.start, c.stop - i.start) for c, i in zip(core, inner))
         thickness = painted[own]
         thickness_tables.append(np.unique(thickness[thickness > 0], return_counts=True))
-        del painted, thickness, centres, radius_sq
+        del painted, thickness
     thickness_values, thickness_counts = _merge_tables(
         [t for tables in _gathered(thickness_tables, comm) for t in tables])
     edges = radius_bin_edges(float(distance_values[-1]) if distance_values.size else h, bins)

@@ -1,24 +1,22 @@
 """Pore size distribution: local thickness (largest inscribed sphere) and the continuous PSD.
 
-The Euclidean distance transform is the ``edt`` package (Silversmith, multi-threaded,
-float32): on a 256³ image it measured 8–9× faster than ``scipy.ndimage.distance_transform_edt``
-on this machine (see docs/analysis.md). Local thickness is exact, not binned: the ball of
-each pore voxel c has radius dt(c) (distance to the nearest solid voxel centre) and holds
-the voxels x with |x − c| < dt(c); the local thickness at x is the largest dt(c) over the
-balls containing x (Hildebrand & Rüegsegger 1997). Balls contained in a neighbour's ball
+The Euclidean distance transform is exact and separable, in integers (squared distances,
+:func:`analysis._kernels_thickness.squared_distance_to_solid`); its float32 square roots
+are the ``edt`` package's output bit for bit. Local thickness is exact, not binned: the
+ball of each pore voxel c has radius dt(c) (distance to the nearest solid voxel centre) and
+holds the voxels x with |x − c| < dt(c); the local thickness at x is the largest dt(c) over
+the balls containing x (Hildebrand & Rüegsegger 1997). Balls contained in a neighbour's ball
 are dropped first (distance ridge), the rest are painted slab-parallel.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import edt
-import numba
 import numpy as np
 
 from pipeline_common import check_memory
 
-from . import _kernels
+from . import _kernels, _kernels_thickness
 from .validation import as_mask, as_periodic, check_voxel_size
 
 
@@ -177,21 +175,36 @@ def distance_transform(pore, periodic=False) -> np.ndarray:
     result exact; along the other axes the outside is not solid.
     """
     pore = as_mask(pore, "pore")
-    periodic = as_periodic(periodic)
+    dist_sq = squared_distance(pore, as_periodic(periodic))
+    return _kernels_thickness.root_float32(dist_sq, _kernels._n_chunks(pore.shape[0]))
+
+
+def squared_distance(pore, periodic) -> np.ndarray:
+    """Squared distance (voxels², int32) of :func:`distance_transform` (its square roots,
+    in float32, are that distance).
+
+    Parameters
+    ----------
+    pore : ndarray of bool, shape (nx, ny, nz)
+        True in pore space; at least one voxel False.
+    periodic : ndarray of bool, shape (3,)
+        Periodic axes.
+    """
     if pore.all():
         raise ValueError("pore: the image has no solid voxel; distances to the solid are "
                          "undefined")
-    threads = numba.get_num_threads()
-    dist = edt.edt(pore, black_border=False, parallel=threads)
+    dist_sq = _kernels_thickness.squared_distance_to_solid(pore,
+                                                           _kernels._n_chunks(pore.shape[0]))
     if not periodic.any() or not pore.any():
-        return dist
-    width = int(np.ceil(dist.max())) + 1
-    del dist                                   # the padded transform replaces it
+        return dist_sq
+    width = int(np.ceil(np.sqrt(np.float32(dist_sq.max())))) + 1
+    del dist_sq                                # the padded transform replaces it
     pad = [(min(width, n), min(width, n)) if p else (0, 0) for n, p in zip(pore.shape, periodic)]
     padded = np.pad(pore, pad, mode="wrap")
-    dist = edt.edt(padded, black_border=False, parallel=threads)
+    dist_sq = _kernels_thickness.squared_distance_to_solid(
+        padded, _kernels._n_chunks(padded.shape[0]))
     core = tuple(slice(lo, lo + n) for (lo, _), n in zip(pad, pore.shape))
-    return np.ascontiguousarray(dist[core])
+    return np.ascontiguousarray(dist_sq[core])
 
 
 def local_thickness(pore, voxel_size=1.0, periodic=False, distance=None, integer_radii=False
@@ -219,13 +232,31 @@ def local_thickness(pore, voxel_size=1.0, periodic=False, distance=None, integer
     pore = as_mask(pore, "pore")
     h = check_voxel_size(voxel_size)
     periodic = as_periodic(periodic)
-    if distance is None:
-        distance = distance_transform(pore, periodic)
     chunks = _kernels._n_chunks(pore.shape[0])
-    dist_sq = _kernels.squared_radii(distance, bool(integer_radii), chunks)
-    centres, radius_sq = _kernels.distance_ridge(dist_sq, periodic, chunks)
-    del dist_sq
-    return _kernels.paint_balls(pore.shape, centres, radius_sq, h, periodic, chunks)
+    if distance is None:
+        dist_sq = _kernels_thickness.squared_radii_in_place(
+            squared_distance(pore, periodic), bool(integer_radii), chunks)
+    else:
+        dist_sq = _kernels_thickness.squared_radii(distance, bool(integer_radii), chunks)
+    return thickness_from_squared_radii(dist_sq, h, periodic)
+
+
+def thickness_from_squared_radii(dist_sq, voxel_size, periodic) -> np.ndarray:
+    """Local thickness (float32, µm) from the squared ball radius of each voxel.
+
+    Parameters
+    ----------
+    dist_sq : ndarray of int32, shape (nx, ny, nz)
+        Squared radius (voxels²) of each pore voxel's ball, 0 in solid.
+    voxel_size : float
+        h in µm.
+    periodic : ndarray of bool, shape (3,)
+        Balls wrap around periodic axes.
+    """
+    chunks = _kernels._n_chunks(dist_sq.shape[0])
+    centres, radius_sq = _kernels_thickness.distance_ridge(dist_sq, periodic, chunks)
+    return _kernels_thickness.paint_balls(dist_sq.shape, centres, radius_sq, voxel_size,
+                                          periodic, chunks)
 
 
 def pore_size_distribution(pore, voxel_size=1.0, periodic=False, bins=50

@@ -1,0 +1,404 @@
+"""Private numba kernels of the distance transform and the local thickness.
+
+Plain arrays and scalars in, arrays out; each has a slow, obvious twin in
+``tests/analysis/naive.py`` (or, for the distance transform, the ``edt`` package) that the
+tests compare it with.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, parallel=True)
+def squared_distance_to_solid(pore, n_chunks):
+    """Exact squared Euclidean distance (voxels², int32) from each voxel centre to the
+    nearest solid voxel centre; 0 in solid, the outside of the image is not solid.
+
+    Separable: the distance to the nearest solid voxel of each z-row, then the lower
+    envelopes ``d(a) = min_b g(b) + (a - b)²`` along y (in each x-plane) and along x (in
+    each y-plane), vectorised over z. The envelope of a row stops at the offset whose
+    square reaches the row's largest current value, past which no voxel can improve.
+
+    Parameters
+    ----------
+    pore : ndarray of bool, shape (nx, ny, nz)
+        True in pore space; at least one voxel False.
+    n_chunks : int
+        Work chunks (x-slabs, then y-slabs).
+
+    Returns
+    -------
+    ndarray of int32, shape (nx, ny, nz)
+    """
+    nx, ny, nz = pore.shape
+    far = np.int32(nx * nx + ny * ny + nz * nz + 1)   # above every true squared distance
+    out = np.empty((nx, ny, nz), dtype=np.int32)
+    for chunk in prange(n_chunks):
+        for i in range(chunk * nx // n_chunks, (chunk + 1) * nx // n_chunks):
+            for j in range(ny):
+                _row_distances(pore[i, j], out[i, j], far)
+    for chunk in prange(n_chunks):
+        plane = np.empty((ny, nz), dtype=np.int32)
+        best = np.empty(nz, dtype=np.int32)
+        for i in range(chunk * nx // n_chunks, (chunk + 1) * nx // n_chunks):
+            plane[:, :] = out[i]
+            _lower_envelope(plane, out[i], best)
+    for chunk in prange(n_chunks):
+        plane = np.empty((nx, nz), dtype=np.int32)
+        best = np.empty(nz, dtype=np.int32)
+        for j in range(chunk * ny // n_chunks, (chunk + 1) * ny // n_chunks):
+            plane[:, :] = out[:, j, :]
+            _lower_envelope(plane, out[:, j, :], best)
+    return out
+
+
+@njit(cache=True)
+def _row_distances(pore_row, out_row, far):
+    """Squared distance along one row to its nearest solid voxel (``far`` if none)."""
+    n = pore_row.shape[0]
+    last = -1
+    for k in range(n):
+        if not pore_row[k]:
+            last = k
+        out_row[k] = k - last if last >= 0 else -1
+    last = -1
+    for k in range(n - 1, -1, -1):
+        if not pore_row[k]:
+            last = k
+        d = out_row[k]
+        if last >= 0 and (d < 0 or last - k < d):
+            d = last - k
+        out_row[k] = d * d if d >= 0 else far
+
+
+@njit(cache=True)
+def _lower_envelope(src, dst, best):
+    """``dst[a, :] = min_b src[b, :] + (a - b)²`` for every a (rows of a plane)."""
+    n, m = src.shape
+    for a in range(n):
+        top = 0
+        for k in range(m):
+            best[k] = src[a, k]
+            top = max(top, best[k])
+        step = 1
+        while step * step < top and (a - step >= 0 or a + step < n):
+            add = step * step
+            top = 0
+            if a - step >= 0 and a + step < n:
+                below = src[a - step]
+                above = src[a + step]
+                for k in range(m):
+                    v = min(best[k], min(below[k], above[k]) + add)
+                    best[k] = v
+                    top = max(top, v)
+            else:
+                other = src[a - step] if a - step >= 0 else src[a + step]
+                for k in range(m):
+                    v = min(best[k], other[k] + add)
+                    best[k] = v
+                    top = max(top, v)
+            step += 1
+        for k in range(m):
+            dst[a, k] = best[k]
+
+
+@njit(cache=True, parallel=True)
+def root_float32(dist_sq, n_chunks):
+    """float32 square root of an int32 field (the distances from their squares)."""
+    nx, ny, nz = dist_sq.shape
+    out = np.empty((nx, ny, nz), dtype=np.float32)
+    for chunk in prange(n_chunks):
+        for i in range(chunk * nx // n_chunks, (chunk + 1) * nx // n_chunks):
+            for j in range(ny):
+                for k in range(nz):
+                    out[i, j, k] = np.sqrt(np.float32(dist_sq[i, j, k]))
+    return out
+
+
+@njit(cache=True)
+def _ball_radius_sq(distance, integer_radii):
+    """int32 squared ball radius from a float32 distance (rounded down first if asked)."""
+    r = np.float64(distance)
+    if integer_radii:
+        r = np.floor(r + 1e-6)
+    return np.int32(np.rint(r * r))
+
+
+@njit(cache=True, parallel=True)
+def squared_radii(distance, integer_radii, n_chunks):
+    """int32 squared ball radii from float32 distances (rounded down first if asked)."""
+    nx, ny, nz = distance.shape
+    out = np.empty((nx, ny, nz), dtype=np.int32)
+    for chunk in prange(n_chunks):
+        for i in range(chunk * nx // n_chunks, (chunk + 1) * nx // n_chunks):
+            for j in range(ny):
+                for k in range(nz):
+                    out[i, j, k] = _ball_radius_sq(distance[i, j, k], integer_radii)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def squared_radii_in_place(dist_sq, integer_radii, n_chunks):
+    """:func:`squared_radii` of the float32 distances ``sqrt(dist_sq)``, written over
+    ``dist_sq`` (the same values as from the float32 distance field)."""
+    nx, ny, nz = dist_sq.shape
+    for chunk in prange(n_chunks):
+        for i in range(chunk * nx // n_chunks, (chunk + 1) * nx // n_chunks):
+            for j in range(ny):
+                for k in range(nz):
+                    dist_sq[i, j, k] = _ball_radius_sq(np.sqrt(np.float32(dist_sq[i, j, k])),
+                                                       integer_radii)
+    return dist_sq
+
+
+@njit(cache=True)
+def _wrap_index(i, n, periodic):
+    """``i`` folded into [0, n) along a periodic axis; -1 if outside a non-periodic one."""
+    if 0 <= i < n:
+        return i
+    if periodic:
+        return i % n
+    return -1
+
+
+_STEP_LENGTH = np.sqrt(np.arange(4.0))   # |offset| of a neighbour, by its squared length
+
+
+@njit(cache=True)
+def _containment_thresholds(top):
+    """``need[s, r2]``: the smallest squared radius of a neighbour at squared distance s
+    (1, 2, 3) whose discrete ball contains the discrete ball of squared radius r2
+    (``top + 1`` if none up to ``top``).
+
+    The ball of squared radius r2 holds the voxels x with |x - c|² <= r2 - 1, so it lies in
+    the closed ball of radius sqrt(r2 - 1); it is inside the ball of a centre at distance d
+    with squared radius r2' when sqrt(r2' - 1) >= sqrt(r2 - 1) + d (exact, sufficient),
+    which needs r2' > r2. The test holds for every r2' above the threshold.
+    """
+    reach_of = np.sqrt(np.maximum(np.arange(top + 1) - 1.0, 0.0))   # sqrt(r2 - 1) by r2
+    need = np.full((4, top + 1), top + 1, dtype=np.int32)
+    for s in range(1, 4):
+        other = 1
+        for own in range(1, top + 1):
+            other = max(other, own + 1)
+            while other <= top and reach_of[other] < reach_of[own] + _STEP_LENGTH[s] - 1e-9:
+                other += 1
+            need[s, own] = other
+    return need
+
+
+@njit(cache=True)
+def _dominated(dist_sq, need, i, j, k, periodic):
+    """Whether the discrete ball at (i, j, k) lies inside one of its 26 neighbours' balls
+    (:func:`_containment_thresholds`)."""
+    nx, ny, nz = dist_sq.shape
+    own = dist_sq[i, j, k]
+    if 0 < i < nx - 1 and 0 < j < ny - 1 and 0 < k < nz - 1:   # interior: no folding
+        n1, n2, n3 = need[1, own], need[2, own], need[3, own]
+        if (dist_sq[i - 1, j, k] >= n1 or dist_sq[i + 1, j, k] >= n1
+                or dist_sq[i, j - 1, k] >= n1 or dist_sq[i, j + 1, k] >= n1
+                or dist_sq[i, j, k - 1] >= n1 or dist_sq[i, j, k + 1] >= n1):
+            return True
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                for dk in range(-1, 2):
+                    s = di * di + dj * dj + dk * dk
+                    if s >= 2 and dist_sq[i + di, j + dj, k + dk] >= need[s, own]:
+                        return True
+        return False
+    for di in range(-1, 2):
+        i2 = _wrap_index(i + di, nx, periodic[0])
+        if i2 < 0:
+            continue
+        for dj in range(-1, 2):
+            j2 = _wrap_index(j + dj, ny, periodic[1])
+            if j2 < 0:
+                continue
+            for dk in range(-1, 2):
+                k2 = _wrap_index(k + dk, nz, periodic[2])
+                s = di * di + dj * dj + dk * dk
+                if k2 >= 0 and s > 0 and dist_sq[i2, j2, k2] >= need[s, own]:
+                    return True
+    return False
+
+
+@njit(cache=True, parallel=True)
+def distance_ridge(dist_sq, periodic, n_chunks):
+    """Centres whose inscribed ball is not inside a neighbour's: the balls worth painting.
+
+    Parameters
+    ----------
+    dist_sq : ndarray of int32, shape (nx, ny, nz)
+        Squared radius of each voxel's ball (squared distance to the nearest solid voxel,
+        possibly rounded down to whole voxels first); 0 in solid.
+    periodic : ndarray of bool, shape (3,)
+        Neighbours wrap around along periodic axes.
+    n_chunks : int
+        Work chunks along x.
+
+    Returns
+    -------
+    centres : ndarray of int32, shape (m, 3)
+        The kept centres, in C order (sorted by x).
+    radius_sq : ndarray of int32, shape (m,)
+        Their squared radii.
+    """
+    nx, ny, nz = dist_sq.shape
+    top = 0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                top = max(top, dist_sq[i, j, k])
+    need = _containment_thresholds(top)
+    keep = np.zeros((nx, ny, nz), dtype=np.bool_)
+    counts = np.zeros(n_chunks + 1, dtype=np.int64)
+    for chunk in prange(n_chunks):              # pass 1: test and count per chunk
+        found = 0
+        for i in range(chunk * nx // n_chunks, (chunk + 1) * nx // n_chunks):
+            for j in range(ny):
+                for k in range(nz):
+                    if dist_sq[i, j, k] > 0 and not _dominated(dist_sq, need, i, j, k,
+                                                               periodic):
+                        keep[i, j, k] = True
+                        found += 1
+        counts[chunk + 1] = found
+    offsets = np.cumsum(counts)
+    centres = np.empty((offsets[-1], 3), dtype=np.int32)
+    radius_sq = np.empty(offsets[-1], dtype=np.int32)
+    for chunk in prange(n_chunks):              # pass 2: gather, in C order
+        at = offsets[chunk]
+        for i in range(chunk * nx // n_chunks, (chunk + 1) * nx // n_chunks):
+            for j in range(ny):
+                for k in range(nz):
+                    if keep[i, j, k]:
+                        centres[at, 0] = i
+                        centres[at, 1] = j
+                        centres[at, 2] = k
+                        radius_sq[at] = dist_sq[i, j, k]
+                        at += 1
+    return centres, radius_sq
+
+
+@njit(cache=True)
+def _isqrt_table(top):
+    """``table[n]``: the largest integer r with r² <= n, for 0 <= n <= top."""
+    table = np.empty(top + 1, dtype=np.int64)
+    r = 0
+    for n in range(top + 1):
+        while (r + 1) * (r + 1) <= n:
+            r += 1
+        table[n] = r
+    return table
+
+
+@njit(cache=True)
+def _paint_capsule(flat, shape, x0, x1, cx, cy, cz, cz1, r2, value, isqrt, periodic):
+    """Paint the balls centred at (cx, cy, cz..cz1), all of squared radius r2, on the
+    voxels whose (folded) x lies in [x0, x1), keeping the maximum (``flat`` is the C-order
+    output). Each row along z is one run: the union of the balls' runs in that row."""
+    nx, ny, nz = shape
+    reach = isqrt[r2 - 1]
+    plain_yz = cy - reach >= 0 and cy + reach < ny and cz - reach >= 0 and cz1 + reach < nz
+    i_lo, i_hi = cx - reach, cx + reach + 1
+    if not periodic[0]:                         # no folding along x: only the slab's rows
+        i_lo, i_hi = max(i_lo, x0), min(i_hi, x1)
+    for i in range(i_lo, i_hi):
+        ii = _wrap_index(i, nx, periodic[0])
+        if ii < x0 or ii >= x1:
+            continue
+        rem_i = r2 - 1 - (i - cx) * (i - cx)
+        reach_j = isqrt[rem_i]
+        if plain_yz:                            # fast path: no folding or clipping
+            base = (ii * ny + cy) * nz
+            for dj in range(-reach_j, reach_j + 1):
+                half = isqrt[rem_i - dj * dj]
+                start = base + dj * nz
+                for at in range(start + cz - half, start + cz1 + half + 1):
+                    flat[at] = max(flat[at], value)
+            continue
+        for dj in range(-reach_j, reach_j + 1):
+            jj = _wrap_index(cy + dj, ny, periodic[1])
+            if jj < 0:
+                continue
+            half = isqrt[rem_i - dj * dj]
+            start = (ii * ny + jj) * nz
+            for k in range(cz - half, cz1 + half + 1):
+                kk = _wrap_index(k, nz, periodic[2])
+                if kk >= 0:
+                    flat[start + kk] = max(flat[start + kk], value)
+
+
+@njit(cache=True, parallel=True)
+def paint_balls(shape, centres, radius_sq, scale, periodic, n_slabs):
+    """Local thickness: at each voxel, the largest radius of a ball containing it.
+
+    Voxel x is in the ball of centre c when |x - c|² < radius_sq[c] (distances taken
+    around the box along periodic axes). Work is split into slabs along x; each slab
+    paints only its own voxels (no write races) and visits only the balls whose x-range
+    reaches it (centres sorted by x, found by bisection; wrapped ranges on a periodic x).
+    Runs of centres that follow each other along z with the same radius are painted
+    together: in each row their runs join into one. Run half-lengths come from a table
+    of integer square roots.
+
+    Parameters
+    ----------
+    shape : tuple of 3 int
+        Output shape.
+    centres : ndarray of int32, shape (m, 3)
+        Ball centres in C order (as ``np.nonzero`` gives them).
+    radius_sq : ndarray of int32, shape (m,)
+        Squared radii (integers: squared Euclidean distances on the lattice), >= 1.
+    scale : float
+        Voxel size: painted values are sqrt(radius_sq) * scale.
+    periodic : ndarray of bool, shape (3,)
+        Balls wrap around along periodic axes and are clipped along the others.
+    n_slabs : int
+        Work chunks along x.
+
+    Returns
+    -------
+    ndarray of float32, shape ``shape``
+        Largest radius of a ball containing the voxel (0 if none).
+    """
+    nx = shape[0]
+    out = np.zeros(shape, dtype=np.float32)
+    flat = out.reshape(-1)
+    m = centres.shape[0]
+    centre_x = np.empty(m, dtype=np.int64)
+    top = 1
+    for b in range(m):
+        centre_x[b] = centres[b, 0]
+        top = max(top, np.int64(radius_sq[b]))
+    isqrt = _isqrt_table(top)
+    value_of = np.empty(top + 1, dtype=np.float32)
+    for r2 in range(top + 1):
+        value_of[r2] = np.float32(np.sqrt(r2) * scale)
+    max_reach = isqrt[top - 1]
+    for slab in prange(n_slabs):
+        x0 = slab * nx // n_slabs
+        x1 = (slab + 1) * nx // n_slabs
+        # centre x-ranges that can reach [x0, x1): the direct one and, periodic, its images
+        n_shift = 1 if periodic[0] else 0
+        for shift in range(-n_shift, n_shift + 1):
+            lo = x0 - max_reach - shift * nx
+            hi = x1 + max_reach - shift * nx
+            if hi <= 0 or lo >= nx:
+                continue
+            start = np.searchsorted(centre_x, lo)
+            stop = np.searchsorted(centre_x, hi)
+            b = start
+            while b < stop:
+                # consecutive centres along z with the same radius: one capsule of runs
+                e = b + 1
+                while (e < stop and centres[e, 2] == centres[e - 1, 2] + 1
+                       and radius_sq[e] == radius_sq[b] and centres[e, 1] == centres[b, 1]
+                       and centres[e, 0] == centres[b, 0]):
+                    e += 1
+                r2 = np.int64(radius_sq[b])
+                _paint_capsule(flat, shape, x0, x1, np.int64(centres[b, 0]) + shift * nx,
+                               np.int64(centres[b, 1]), np.int64(centres[b, 2]),
+                               np.int64(centres[e - 1, 2]), r2, value_of[r2], isqrt,
+                               periodic)
+                b = e
+    return out
