@@ -189,38 +189,46 @@ def _containment_thresholds(top):
 
 
 @njit(cache=True)
-def _dominated(dist_sq, need, i, j, k, periodic):
-    """Whether the discrete ball at (i, j, k) lies inside one of its 26 neighbours' balls
-    (:func:`_containment_thresholds`)."""
+def _mark_ridge_row(dist_sq, i, j, periodic, need, cross, diagonal, keep_row):
+    """Mark the voxels of row (i, j) whose ball lies in none of its 26 neighbours' balls
+    (:func:`_containment_thresholds`); return how many.
+
+    The largest squared radius among the neighbours at squared distance 1, 2 and 3 comes
+    from two row maxima: ``cross`` over the four rows beside (i, j) in the plane and
+    ``diagonal`` over the four rows on its diagonals, read at k and k ± 1.
+    """
     nx, ny, nz = dist_sq.shape
-    own = dist_sq[i, j, k]
-    if 0 < i < nx - 1 and 0 < j < ny - 1 and 0 < k < nz - 1:   # interior: no folding
-        n1, n2, n3 = need[1, own], need[2, own], need[3, own]
-        if (dist_sq[i - 1, j, k] >= n1 or dist_sq[i + 1, j, k] >= n1
-                or dist_sq[i, j - 1, k] >= n1 or dist_sq[i, j + 1, k] >= n1
-                or dist_sq[i, j, k - 1] >= n1 or dist_sq[i, j, k + 1] >= n1):
-            return True
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                for dk in range(-1, 2):
-                    s = di * di + dj * dj + dk * dk
-                    if s >= 2 and dist_sq[i + di, j + dj, k + dk] >= need[s, own]:
-                        return True
-        return False
+    cross[:] = 0
+    diagonal[:] = 0
     for di in range(-1, 2):
-        i2 = _wrap_index(i + di, nx, periodic[0])
-        if i2 < 0:
-            continue
+        ii = _wrap_index(i + di, nx, periodic[0])
         for dj in range(-1, 2):
-            j2 = _wrap_index(j + dj, ny, periodic[1])
-            if j2 < 0:
+            jj = _wrap_index(j + dj, ny, periodic[1])
+            if ii < 0 or jj < 0 or (di == 0 and dj == 0):
                 continue
-            for dk in range(-1, 2):
-                k2 = _wrap_index(k + dk, nz, periodic[2])
-                s = di * di + dj * dj + dk * dk
-                if k2 >= 0 and s > 0 and dist_sq[i2, j2, k2] >= need[s, own]:
-                    return True
-    return False
+            row = dist_sq[ii, jj]
+            if di == 0 or dj == 0:
+                for k in range(nz):
+                    cross[k] = max(cross[k], row[k])
+            else:
+                for k in range(nz):
+                    diagonal[k] = max(diagonal[k], row[k])
+    own_row = dist_sq[i, j]
+    found = 0
+    for k in range(nz):
+        own = own_row[k]
+        if own == 0:
+            continue
+        face, edge, corner = cross[k], diagonal[k], 0
+        for kk in (_wrap_index(k - 1, nz, periodic[2]), _wrap_index(k + 1, nz, periodic[2])):
+            if kk >= 0:
+                face = max(face, own_row[kk])
+                edge = max(edge, cross[kk])
+                corner = max(corner, diagonal[kk])
+        if face < need[1, own] and edge < need[2, own] and corner < need[3, own]:
+            keep_row[k] = True
+            found += 1
+    return found
 
 
 @njit(cache=True, parallel=True)
@@ -254,14 +262,13 @@ def distance_ridge(dist_sq, periodic, n_chunks):
     keep = np.zeros((nx, ny, nz), dtype=np.bool_)
     counts = np.zeros(n_chunks + 1, dtype=np.int64)
     for chunk in prange(n_chunks):              # pass 1: test and count per chunk
+        cross = np.empty(nz, dtype=np.int32)
+        diagonal = np.empty(nz, dtype=np.int32)
         found = 0
         for i in range(chunk * nx // n_chunks, (chunk + 1) * nx // n_chunks):
             for j in range(ny):
-                for k in range(nz):
-                    if dist_sq[i, j, k] > 0 and not _dominated(dist_sq, need, i, j, k,
-                                                               periodic):
-                        keep[i, j, k] = True
-                        found += 1
+                found += _mark_ridge_row(dist_sq, i, j, periodic, need, cross, diagonal,
+                                         keep[i, j])
         counts[chunk + 1] = found
     offsets = np.cumsum(counts)
     centres = np.empty((offsets[-1], 3), dtype=np.int32)
@@ -293,37 +300,79 @@ def _isqrt_table(top):
 
 
 @njit(cache=True)
-def _paint_capsule(flat, shape, x0, x1, cx, cy, cz, cz1, r2, value, isqrt, periodic):
+def _ball_rows(present, isqrt, ny, nz):
+    """The rows along z of each digital ball, as offsets in a C-order (., ny, nz) array.
+
+    For every squared radius r2 with ``present[r2]``, its rows (di, dj) with
+    di² + dj² <= r2 - 1, ordered by di then dj: ``shift`` (di ny nz + dj nz) and ``half``
+    (the row holds the voxels dk with |dk| <= half). ``by_di[at[r2] + di + reach]`` is
+    the first row of each di (reach = isqrt(r2 - 1)), one more entry closing the last.
+    """
+    top = present.shape[0] - 1
+    n_rows, n_di = 0, 0
+    for r2 in range(1, top + 1):
+        if present[r2]:
+            reach = isqrt[r2 - 1]
+            n_di += 2 * reach + 2
+            for di in range(-reach, reach + 1):
+                n_rows += 2 * isqrt[r2 - 1 - di * di] + 1
+    shift = np.empty(n_rows, dtype=np.int64)
+    half = np.empty(n_rows, dtype=np.int64)
+    by_di = np.empty(n_di, dtype=np.int64)
+    at = np.zeros(top + 1, dtype=np.int64)
+    row, slot = 0, 0
+    for r2 in range(1, top + 1):
+        if not present[r2]:
+            continue
+        reach = isqrt[r2 - 1]
+        at[r2] = slot
+        for di in range(-reach, reach + 1):
+            by_di[slot] = row
+            slot += 1
+            rem = r2 - 1 - di * di
+            for dj in range(-isqrt[rem], isqrt[rem] + 1):
+                shift[row] = (di * ny + dj) * nz
+                half[row] = isqrt[rem - dj * dj]
+                row += 1
+        by_di[slot] = row
+        slot += 1
+    return shift, half, by_di, at
+
+
+@njit(cache=True)
+def _paint_capsule(flat, shape, x0, x1, cx, cy, cz, cz1, r2, value, isqrt, rows, periodic):
     """Paint the balls centred at (cx, cy, cz..cz1), all of squared radius r2, on the
     voxels whose (folded) x lies in [x0, x1), keeping the maximum (``flat`` is the C-order
-    output). Each row along z is one run: the union of the balls' runs in that row."""
+    output). Each row along z is one run: the union of the balls' runs in that row.
+    ``rows`` is :func:`_ball_rows`."""
     nx, ny, nz = shape
     reach = isqrt[r2 - 1]
-    plain_yz = cy - reach >= 0 and cy + reach < ny and cz - reach >= 0 and cz1 + reach < nz
-    i_lo, i_hi = cx - reach, cx + reach + 1
-    if not periodic[0]:                         # no folding along x: only the slab's rows
-        i_lo, i_hi = max(i_lo, x0), min(i_hi, x1)
-    for i in range(i_lo, i_hi):
+    if ((not periodic[0] or (cx - reach >= 0 and cx + reach < nx)) and cy - reach >= 0
+            and cy + reach < ny and cz - reach >= 0 and cz1 + reach < nz):
+        # fast path: no folding, no clipping but along x by the slab
+        shift, half, by_di, at = rows
+        centre = (cx * ny + cy) * nz + cz
+        length = cz1 - cz
+        first = at[r2] + reach
+        for di in range(max(-reach, x0 - cx), min(reach, x1 - 1 - cx) + 1):
+            for row in range(by_di[first + di], by_di[first + di + 1]):
+                start = centre + shift[row] - half[row]
+                for pos in range(start, start + 2 * half[row] + length + 1):
+                    flat[pos] = max(flat[pos], value)
+        return
+    for i in range(cx - reach, cx + reach + 1):
         ii = _wrap_index(i, nx, periodic[0])
         if ii < x0 or ii >= x1:
             continue
         rem_i = r2 - 1 - (i - cx) * (i - cx)
         reach_j = isqrt[rem_i]
-        if plain_yz:                            # fast path: no folding or clipping
-            base = (ii * ny + cy) * nz
-            for dj in range(-reach_j, reach_j + 1):
-                half = isqrt[rem_i - dj * dj]
-                start = base + dj * nz
-                for at in range(start + cz - half, start + cz1 + half + 1):
-                    flat[at] = max(flat[at], value)
-            continue
         for dj in range(-reach_j, reach_j + 1):
             jj = _wrap_index(cy + dj, ny, periodic[1])
             if jj < 0:
                 continue
-            half = isqrt[rem_i - dj * dj]
+            run = isqrt[rem_i - dj * dj]
             start = (ii * ny + jj) * nz
-            for k in range(cz - half, cz1 + half + 1):
+            for k in range(cz - run, cz1 + run + 1):
                 kk = _wrap_index(k, nz, periodic[2])
                 if kk >= 0:
                     flat[start + kk] = max(flat[start + kk], value)
@@ -338,8 +387,8 @@ def paint_balls(shape, centres, radius_sq, scale, periodic, n_slabs):
     paints only its own voxels (no write races) and visits only the balls whose x-range
     reaches it (centres sorted by x, found by bisection; wrapped ranges on a periodic x).
     Runs of centres that follow each other along z with the same radius are painted
-    together: in each row their runs join into one. Run half-lengths come from a table
-    of integer square roots.
+    together: in each row their runs join into one. The rows of each ball size are
+    tabulated once (offsets and run half-lengths).
 
     Parameters
     ----------
@@ -372,8 +421,12 @@ def paint_balls(shape, centres, radius_sq, scale, periodic, n_slabs):
         top = max(top, np.int64(radius_sq[b]))
     isqrt = _isqrt_table(top)
     value_of = np.empty(top + 1, dtype=np.float32)
+    present = np.zeros(top + 1, dtype=np.bool_)
     for r2 in range(top + 1):
         value_of[r2] = np.float32(np.sqrt(r2) * scale)
+    for b in range(m):
+        present[radius_sq[b]] = True
+    rows = _ball_rows(present, isqrt, shape[1], shape[2])
     max_reach = isqrt[top - 1]
     for slab in prange(n_slabs):
         x0 = slab * nx // n_slabs
@@ -398,7 +451,7 @@ def paint_balls(shape, centres, radius_sq, scale, periodic, n_slabs):
                 r2 = np.int64(radius_sq[b])
                 _paint_capsule(flat, shape, x0, x1, np.int64(centres[b, 0]) + shift * nx,
                                np.int64(centres[b, 1]), np.int64(centres[b, 2]),
-                               np.int64(centres[e - 1, 2]), r2, value_of[r2], isqrt,
+                               np.int64(centres[e - 1, 2]), r2, value_of[r2], isqrt, rows,
                                periodic)
                 b = e
     return out

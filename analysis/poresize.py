@@ -159,10 +159,11 @@ def psd_memory_bytes(shape) -> int:
     """Peak bytes of :func:`pore_size_distribution` for an image of ``shape``.
 
     20 bytes per voxel, measured (benchmarks/analysis_memory.py on a periodic 192³ Boolean
-    model). The peak is the periodic distance transform (wrap-padded mask and float32
-    transform of the padded image, then the cropped copy); afterwards the float32 distance,
-    the int32 squared radii and the ridge centres (4 int32 each), then the float32 painted
-    field.
+    model, with the float32 transform of the ``edt`` package that gives the same values).
+    The peak is the periodic distance transform (wrap-padded mask and int32 squared
+    transform of the padded image, then the cropped copy and its float32 roots); afterwards
+    the float32 distance, the int32 squared radii and the ridge centres (4 int32 each), then
+    the float32 painted field.
     """
     return int(np.prod(shape)) * 20
 

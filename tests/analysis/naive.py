@@ -164,18 +164,36 @@ def distance_to_solid(pore, periodic):
     return out
 
 
-def local_thickness(pore, periodic):
-    """max dt(c) over all centres c with |x - c| < dt(c), for every voxel x (brute force)."""
+def local_thickness(pore, periodic, integer_radii=False):
+    """max r(c) over all centres c with |x - c| < r(c), for every voxel x (brute force);
+    r(c) = dt(c), or dt(c) rounded down to whole voxels with ``integer_radii``."""
     shape = np.array(pore.shape)
     dist = distance_to_solid(pore, periodic)
-    centres = np.argwhere(pore)
-    radii = dist[pore]
+    if integer_radii:
+        dist = np.floor(dist + 1e-6)
+    centres = np.argwhere(dist > 0)
+    radii = dist[dist > 0]
     out = np.zeros(pore.shape)
     for x in np.argwhere(pore):
         d = np.abs(centres - x)
         d = np.where(periodic, np.minimum(d, shape - d), d)
         inside = (d**2).sum(axis=1) < radii**2 - 1e-9
-        out[tuple(x)] = radii[inside].max()
+        out[tuple(x)] = radii[inside].max() if inside.any() else 0.0
+    return out
+
+
+def local_thickness_by_dilation(radius_sq):
+    """Local thickness (voxels) from squared ball radii (int, 0 in solid), no periodicity:
+    for each radius, every centre of that radius dilated by its digital ball (scipy),
+    the largest radius kept. Slow, but fast enough for ~50³ images."""
+    from scipy import ndimage
+    out = np.zeros(radius_sq.shape)
+    for r2 in np.unique(radius_sq[radius_sq > 0]):
+        reach = int(np.sqrt(r2 - 1))
+        g = np.arange(-reach, reach + 1)
+        ball = g[:, None, None] ** 2 + g[None, :, None] ** 2 + g[None, None, :] ** 2 < r2
+        covered = ndimage.binary_dilation(radius_sq == r2, structure=ball)
+        out[covered] = np.maximum(out[covered], np.sqrt(r2))
     return out
 
 

@@ -5,7 +5,18 @@ import pytest
 from analysis import distance_transform, local_thickness, pore_size_distribution
 
 from . import naive
-from .conftest import ball_image
+from .conftest import ball_image, boolean_model
+
+PERIODIC_CASES = [(True, True, True), (False, False, False), (True, False, True)]
+
+
+def small_images(rng):
+    """Non-cubic images: smoothed noise, plain noise, a cut of a Boolean model."""
+    from scipy import ndimage
+    smooth = ndimage.uniform_filter(rng.random((10, 9, 11)), 3, mode="wrap") > 0.47
+    noise = rng.random((13, 6, 8)) < 0.8
+    boolean = boolean_model(16, 2.5, 0.45, rng)[0][:, :11, :7]
+    return [smooth, noise, boolean]
 
 
 @pytest.mark.parametrize("periodic", [(True, True, True), (False, False, False),
@@ -15,13 +26,46 @@ def test_distance_transform_matches_brute_force(small_random, periodic):
     np.testing.assert_allclose(got, naive.distance_to_solid(small_random, periodic), atol=1e-5)
 
 
-@pytest.mark.parametrize("periodic", [(True, True, True), (False, False, False),
-                                      (True, False, True)])
-def test_local_thickness_matches_brute_force(rng, periodic):
+@pytest.mark.parametrize("periodic", PERIODIC_CASES)
+def test_distance_transform_is_exact_in_float32(rng, periodic):
+    """The float32 square roots of the exact squared distances (the brute force's
+    float64 distances rounded to float32 are the same numbers)."""
+    for pore in small_images(rng):
+        expected = naive.distance_to_solid(pore, periodic).astype(np.float32)
+        assert np.array_equal(distance_transform(pore, periodic), expected)
+
+
+def test_distance_transform_is_the_edt_packages_output(rng):
+    import edt
+    shapes = [(40, 33, 27), (1, 30, 20), (25, 1, 1), (6, 50, 3)]
+    for shape, share in zip(shapes, [0.9, 0.6, 0.7, 0.97]):
+        pore = rng.random(shape) < share
+        pore.flat[rng.integers(pore.size)] = False
+        assert np.array_equal(distance_transform(pore), edt.edt(pore, black_border=False))
+
+
+@pytest.mark.parametrize("periodic", PERIODIC_CASES)
+@pytest.mark.parametrize("integer_radii", [False, True])
+def test_local_thickness_is_the_brute_force_bit_for_bit(rng, periodic, integer_radii):
+    for pore in small_images(rng):
+        got = local_thickness(pore, 0.25, periodic, integer_radii=integer_radii)
+        expected = 0.25 * naive.local_thickness(pore, periodic, integer_radii)
+        assert np.array_equal(got, expected.astype(np.float32))
+
+
+@pytest.mark.parametrize("integer_radii", [False, True])
+def test_local_thickness_of_a_boolean_model_is_the_union_of_dilations(integer_radii):
+    """A 44 x 48 x 36 cut of a Boolean model (radii up to ~9 voxels), against each
+    radius's centres dilated by its ball (scipy), distances from scipy's transform."""
     from scipy import ndimage
-    pore = ndimage.uniform_filter(rng.random((10, 9, 11)), 3, mode="wrap") > 0.47
-    got = local_thickness(pore, voxel_size=0.25, periodic=periodic)
-    np.testing.assert_allclose(got, 0.25 * naive.local_thickness(pore, periodic), atol=1e-5)
+    pore = boolean_model(48, 5.0, 0.45, np.random.default_rng(7))[0][:44, :, 6:42]
+    dist = ndimage.distance_transform_edt(pore)
+    assert np.array_equal(distance_transform(pore), dist.astype(np.float32))
+    radius_sq = np.rint(dist**2).astype(int)
+    if integer_radii:
+        radius_sq = np.floor(np.sqrt(radius_sq) + 1e-6).astype(int) ** 2
+    expected = naive.local_thickness_by_dilation(radius_sq).astype(np.float32)
+    assert np.array_equal(local_thickness(pore, integer_radii=integer_radii), expected)
 
 
 def test_spherical_pore_has_its_radius():
@@ -52,16 +96,3 @@ def test_bad_inputs():
         pore_size_distribution(np.ones((4, 4, 4), bool))
     with pytest.raises(ValueError, match="bins"):
         pore_size_distribution(ball_image(3), bins=0)
-
-
-def test_integer_radii_match_brute_force(rng):
-    """PoreSpy-compatible mode: each ball's radius rounded down to whole voxels."""
-    from scipy import ndimage
-    pore = ndimage.uniform_filter(rng.random((10, 11, 9)), 3) > 0.45
-    dist = np.floor(naive.distance_to_solid(pore, (False,) * 3) + 1e-6)
-    centres, radii = np.argwhere(dist > 0), dist[dist > 0]
-    expected = np.zeros(pore.shape)
-    for x in np.argwhere(pore):
-        inside = ((centres - x) ** 2).sum(axis=1) < radii**2 - 1e-9
-        expected[tuple(x)] = radii[inside].max() if inside.any() else 0.0
-    np.testing.assert_allclose(local_thickness(pore, integer_radii=True), expected, atol=1e-6)
