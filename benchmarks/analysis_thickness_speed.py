@@ -20,6 +20,7 @@ import statistics
 import sys
 import time
 import warnings
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -51,9 +52,9 @@ def main() -> None:
     report = {"numba_threads": os.environ.get("NUMBA_NUM_THREADS", "default"),
               "porespy": ps.__version__, "repeats": args.repeats, "images": {}}
     for name, pore in images.items():
-        calls = {"ours_integer_radii": lambda: local_thickness(pore, integer_radii=True),
-                 "ours_exact_radii": lambda: local_thickness(pore),
-                 "porespy": lambda: ps.filters.local_thickness(pore)}
+        calls = {"ours_integer_radii": partial(local_thickness, pore, integer_radii=True),
+                 "ours_exact_radii": partial(local_thickness, pore),
+                 "porespy": partial(ps.filters.local_thickness, pore)}
         identical = bool(np.array_equal(calls["ours_integer_radii"](), calls["porespy"]()))
         calls["ours_exact_radii"]()
         times = {key: {"wall_s": [], "cpu_s": []} for key in calls}
