@@ -104,7 +104,8 @@ def phases(n, warm, repeats, baseline=None):
         periodic, 0, ATTRACTION, 0.0, 0.2, f, max_sigma, converged, force_free), repeats)
     x_moved, v = x.copy(), np.zeros((n, 3))
     out["kick_drift"], _ = median_time(lambda: kernels.kick_drift(
-        x_moved, v, f, 1.0 / r ** 2, np.ones(n, np.uint8), 0.01, 0.5, CAP, box, periodic, x),
+        x_moved, v, f, 1.0 / r ** 2, np.ones(n, np.uint8), 0.01, 0.5, CAP, box, periodic, x,
+        np.empty(n)),
         repeats)
     for name in ("cost_plan", "finer_side_plan"):
         out[name]["in_force_evaluations"] = out[name]["total"] / out["forces"]

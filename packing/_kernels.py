@@ -455,17 +455,19 @@ def idle_search(f, force_free, converged, moving, inv_mass, force_per_mass, sear
 
 # --------------------------------------------------------------------------- integrator
 @njit(cache=True, parallel=True)
-def kick_drift(x, v, f, inv_mass, moving, dt, damping, cap, box, periodic, x_build):
+def kick_drift(x, v, f, inv_mass, moving, dt, damping, cap, box, periodic, x_build, shift):
     """One damped leapfrog (velocity Verlet) step with a displacement cap.
 
     v ← ((1 − γdt/2)·v + dt·f/m) / (1 + γdt/2); Δx = v·dt, capped at ``cap`` (µm) with v
     scaled to match; x ← x + Δx, wrapped into [0, box) on periodic axes. Spheres with
-    ``moving[i] == 0`` keep their place and get v = 0.
+    ``moving[i] == 0`` keep their place and get v = 0. Writes ``shift`` (N,): each sphere's
+    displacement since ``x_build`` (minimum image), for the Verlet rebuild test
+    (:func:`largest_two_closures`).
 
     Returns
     -------
     max_shift : float
-        Largest displacement since ``x_build`` (minimum image), for the Verlet rebuild test.
+        The largest of ``shift``.
     kinetic : float
         Σ ½ m v².
     """
@@ -500,8 +502,52 @@ def kick_drift(x, v, f, inv_mass, moving, dt, damping, cap, box, periodic, x_bui
         for a in range(3):
             d = _min_image(x[i, a] - x_build[i, a], box[a], periodic[a])
             shift2 += d * d
-        max_shift = max(max_shift, math.sqrt(shift2))
+        shift[i] = math.sqrt(shift2)
+        max_shift = max(max_shift, shift[i])
     return max_shift, kinetic
+
+
+@njit(cache=True, parallel=True)
+def largest_two_closures(shift, r, r_build, shrink, half_skin):
+    """The two largest per-sphere closure bounds of the Verlet rebuild test.
+
+    Sphere i's bound c_i = shift_i + (r_i − r_build,i) + shrink·(r_build,i + half_skin):
+    its displacement since the build, its radius growth (negative when it shrank) and its
+    share of an affine box shrink by the cumulative factor S = 1 − ``shrink`` since the
+    build (a pair at the list range r_i + r_j + skin comes closer by (1 − S) times that
+    range). An unlisted pair (i, j) can have come into contact only if c_i + c_j > skin,
+    so the list is still complete while the two largest bounds sum to at most the skin.
+
+    Returns
+    -------
+    (float, float)
+        The largest and the second largest c_i (−inf where there are fewer spheres).
+    """
+    n = shift.shape[0]
+    n_blocks = (n + BLOCK - 1) // BLOCK
+    top = np.full((n_blocks, 2), -np.inf)
+    for b in prange(n_blocks):
+        first = -np.inf
+        second = -np.inf
+        for i in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
+            c = shift[i] + (r[i] - r_build[i]) + shrink * (r_build[i] + half_skin)
+            if c > first:
+                second = first
+                first = c
+            elif c > second:
+                second = c
+        top[b, 0] = first
+        top[b, 1] = second
+    first = -np.inf
+    second = -np.inf
+    for b in range(n_blocks):
+        for c in (top[b, 0], top[b, 1]):
+            if c > first:
+                second = first
+                first = c
+            elif c > second:
+                second = c
+    return first, second
 
 
 # --------------------------------------------------------------------------- radius changes

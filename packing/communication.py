@@ -102,16 +102,17 @@ def step_totals(comm, converged: np.ndarray, max_sigma: np.ndarray, kinetic: flo
                       max_shift=float(maxima[1]))
 
 
-def needs_rebuild(comm, nlist: neighbours.NeighbourList, n_owned: int, max_shift: float,
-                  radius: np.ndarray | None = None) -> bool:
-    """:meth:`NeighbourList.needs_rebuild` over all ranks: the largest displacement plus
-    radius growth of any owned sphere anywhere against half the skin (collective)."""
-    from mpi4py import MPI
-    growth = 0.0 if radius is None else float(
-        np.max(radius[:n_owned] - nlist.r_build[:n_owned], initial=0.0))
-    value = np.array([max_shift + growth])
-    comm.Allreduce(MPI.IN_PLACE, value, op=MPI.MAX)
-    return bool(value[0] > 0.5 * nlist.skin)
+def needs_rebuild(comm, nlist: neighbours.NeighbourList, n_owned: int, shift,
+                  radius: np.ndarray | None = None, scale: float = 1.0) -> bool:
+    """:meth:`NeighbourList.needs_rebuild` over all ranks: the two largest closure bounds
+    (:meth:`NeighbourList.closure_bounds` of the owned spheres: displacement ``shift``,
+    radius growth, share of the box shrink ``scale``) of any spheres anywhere against the
+    skin (collective: one ``Allgather`` of two values per rank)."""
+    mine = np.array(nlist.closure_bounds(n_owned, shift, radius, scale))
+    every = np.empty(2 * comm.Get_size())
+    comm.Allgather(mine, every)
+    every.sort()
+    return bool(every[-1] + every[-2] > nlist.skin)
 
 
 def total(comm, *values) -> np.ndarray:

@@ -51,13 +51,34 @@ class NeighbourList:
     n_levels: int
     own_counts: np.ndarray
 
-    def needs_rebuild(self, max_shift: float, radius=None) -> bool:
-        """True once a pair may have come within r_i + r_j without being listed: some
-        sphere moved more than half the skin, radius growth (if ``radius`` is given)
-        counted as movement."""
-        growth = 0.0 if radius is None else float(np.max(radius - self.r_build, initial=0.0))
-        return max_shift + growth > 0.5 * self.skin
+    def closure_bounds(self, n: int, shift, radius=None,
+                       scale: float = 1.0) -> tuple[float, float]:
+        """The two largest per-sphere closure bounds (:func:`_kernels.largest_two_closures`)
+        among the first ``n`` spheres of the list.
 
+        Parameters
+        ----------
+        n : int
+            Spheres to take (the owned ones of a local list).
+        shift : float or ndarray (≥ n,)
+            Each sphere's displacement since the build (a scalar: the same for all).
+        radius : ndarray (≥ n,), optional
+            Present radii (None: unchanged since the build).
+        scale : float
+            Cumulative affine factor (≤ 1) by which the box shrank since the build.
+        """
+        r_build = self.r_build[:n]
+        radius = r_build if radius is None else np.ascontiguousarray(radius[:n], dtype=float)
+        shift = np.asarray(shift, dtype=float)
+        shift = np.full(n, float(shift)) if shift.ndim == 0 else np.ascontiguousarray(shift[:n])
+        return _kernels.largest_two_closures(shift, radius, r_build, 1.0 - float(scale),
+                                             0.5 * self.skin)
+
+    def needs_rebuild(self, shift, radius=None, scale: float = 1.0) -> bool:
+        """True once an unlisted pair may have come within r_i + r_j: the two largest
+        closure bounds (displacement + radius growth + affine share, :meth:`closure_bounds`)
+        of all its spheres sum to more than the skin."""
+        return sum(self.closure_bounds(self.r_build.size, shift, radius, scale)) > self.skin
 
 #: Cells of a level are its interaction size divided by this (a search reaches at most
 #: about one interaction size, so finer cells fit the searched region more tightly and a

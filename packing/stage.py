@@ -106,6 +106,7 @@ class Stage:
         self.densest_fraction = self.densest_step = self.densest_box = self.failure = None
         self.snapshot = None  # the densest converged state so far (this rank's spheres)
         self.scale_since_build = 1.0
+        self.shift = np.empty(0)  # each owned sphere's displacement since the list build
         self.step, self.best, self.best_step, self.kinetic = 0, -1.0, 0, 0.0
         self.first_step = 0
         if self.compaction is not None and not self.densest:
@@ -346,14 +347,12 @@ class Stage:
         for axis in np.flatnonzero(~self.periodic):
             np.clip(x[:, axis], 0.0, self.box[axis], out=x[:, axis])
 
-    def compact(self) -> float:
+    def compact(self):
         """One compaction step toward the target solid fraction (collective).
 
-        Returns the affine displacement bound (µm) since the last list build that the
-        rebuild test must add: a box shrink by the cumulative factor S moves a pair at the
-        interaction range 2 r_max + skin closer by (1 − S)(2 r_max + skin), half of it
-        charged to each sphere. The ghosts' new positions and radii arrive with the next
-        halo update.
+        A box shrink accumulates in ``scale_since_build``, which the rebuild test charges
+        to the spheres (:func:`packing._kernels.largest_two_closures`). The ghosts' new
+        positions and radii arrive with the next halo update.
         """
         c, s = self.compaction, self.state
         phi = self.solid_fraction()
@@ -363,7 +362,6 @@ class Stage:
                 s.r *= factor
                 s.r0 *= factor
             self.compacted = bool(factor < 1.0 + c.rate)
-            shift = 0.0
         else:
             axes = np.asarray(c.axes)
             factor = max(1.0 - c.rate, (phi / self.target) ** (1 / axes.sum()))
@@ -375,12 +373,10 @@ class Stage:
                 self.scale_since_build *= factor
                 self.volume = float(np.prod(self.box))
             self.compacted = bool(factor > 1.0 - c.rate)
-            shift = 0.5 * (1.0 - self.scale_since_build) * (2.0 * self.r_max() + self.skin)
         if self.compacted:  # the termination rule starts now
             self.best, self.best_step = -1.0, self.step + 1
             log.info("stage %s reached solid fraction %.4f after %d steps", self.stage.name,
                      self.solid_fraction(), self.step + 1)
-        return shift
 
     def rms_step(self) -> float:
         """Mass-weighted RMS displacement per step of the moving spheres (µm)."""
@@ -526,17 +522,21 @@ class Stage:
                 break
             self.apply_aids()
             n = s.r.size
-            max_shift, self.local_kinetic = _kernels.kick_drift(
+            if self.shift.size != n:
+                self.shift = np.empty(n)
+            _, self.local_kinetic = _kernels.kick_drift(
                 s.x, s.v, s.f, s.inv_mass, self.moving, self.dt, self.damping, self.cap,
-                self.box, self.periodic, self.nlist.x_build[:n])
+                self.box, self.periodic, self.nlist.x_build[:n], self.shift)
             self.keep_inside_walls()
-            affine = 0.0 if self.compacted else self.compact()
+            if not self.compacted:
+                self.compact()
             self.local.halo.update(self.local.x)
             if changes_radii:
                 self.local.halo.update(self.local.r)
             self.step += 1
-            if communication.needs_rebuild(self.comm, self.nlist, n, max_shift + affine,
-                                           s.r if changes_radii else None):
+            if communication.needs_rebuild(self.comm, self.nlist, n, self.shift,
+                                           s.r if changes_radii else None,
+                                           self.scale_since_build):
                 self.rebuild()
             self.compute_forces()
             self.on_step(self)

@@ -205,9 +205,10 @@ def serial_steps(x, r, typ, box, periodic, steps):
     rebuilds = 1
     for _ in range(steps):
         f = serial_forces(x, r, typ, box, periodic, nlist)[0]
-        max_shift, _ = _kernels.kick_drift(x, v, f, inv_mass, moving, dt, damping, cap, box,
-                                           periodic, nlist.x_build)
-        if nlist.needs_rebuild(max_shift):
+        shift = np.empty(r.size)
+        _kernels.kick_drift(x, v, f, inv_mass, moving, dt, damping, cap, box, periodic,
+                            nlist.x_build, shift)
+        if nlist.needs_rebuild(shift):
             nlist = neighbours.build(x, r, box, periodic, naive.SKIN)
             rebuilds += 1
     return x, v, rebuilds
@@ -236,14 +237,15 @@ def distributed_steps(x, r, typ, box, periodic, steps, how, fail_rank=None):
         n = local.n_owned
         f = serial_forces(local.x, local.r, local.typ, box, periodic, local.nlist)[0]
         moving = np.ones(n, np.uint8)
+        shift = np.empty(n)
         max_shift, kinetic = _kernels.kick_drift(local.x[:n], owned["v"], f[:n],
                                                  owned["inv_mass"], moving, dt, damping, cap,
-                                                 box, periodic, local.nlist.x_build[:n])
+                                                 box, periodic, local.nlist.x_build[:n], shift)
         if fail_rank == RANK and step == steps // 2:
             raise RuntimeError(f"rank {RANK} fails on purpose in step {step}")
         local.halo.update(local.x)
         totals = domain.step_totals(COMM, np.zeros(n, bool), np.zeros(n), kinetic, max_shift)
-        if domain.needs_rebuild(COMM, local.nlist, n, totals.max_shift):
+        if domain.needs_rebuild(COMM, local.nlist, n, shift):
             before = owned["ids"].copy()
             partition, owned, local = rebuild(partition, owned, local)
             rebuilds += 1

@@ -143,9 +143,20 @@ def test_rebuild_test_and_step_totals_on_one_rank():
     comm = MPI.COMM_SELF
     assert not domain.needs_rebuild(comm, nlist, r.size, 0.2 * naive.SKIN)
     assert domain.needs_rebuild(comm, nlist, r.size, 0.6 * naive.SKIN)
+    shift = np.full(r.size, 0.05 * naive.SKIN)
+    shift[3] = 0.9 * naive.SKIN  # one mover: a pair closes by at most its two shifts
+    assert not domain.needs_rebuild(comm, nlist, r.size, shift)
+    shift[5] = 0.15 * naive.SKIN
+    assert domain.needs_rebuild(comm, nlist, r.size, shift)
     grown = r.copy()
-    grown[7] += 0.4 * naive.SKIN  # growth counts as movement
+    grown[7] += 0.5 * naive.SKIN  # growth counts as movement
+    assert not domain.needs_rebuild(comm, nlist, r.size, 0.2 * naive.SKIN, grown)
+    grown[7] += 0.2 * naive.SKIN
     assert domain.needs_rebuild(comm, nlist, r.size, 0.2 * naive.SKIN, grown)
+    # a box shrunk by 1 − S brings a pair at the list range closer by (1 − S)(r_i + r_j + skin)
+    scale = 1.0 - 0.5 * naive.SKIN / (r.max() + 0.5 * naive.SKIN)
+    assert not domain.needs_rebuild(comm, nlist, r.size, 0.0, None, 1.0 - 0.99 * (1.0 - scale))
+    assert domain.needs_rebuild(comm, nlist, r.size, 0.0, None, 1.0 - 1.01 * (1.0 - scale))
     converged = np.arange(r.size) % 3 == 0
     max_sigma = np.where(converged, -0.1, 0.05)
     totals = domain.step_totals(comm, converged, max_sigma, 2.5, 0.125)
@@ -177,7 +188,7 @@ def warm_cache():
                     local.nlist.start, local.nlist.nbr, box, periodic, 0, 0.5, 0.0, 0.2, f, s,
                     c, z)
     _kernels.kick_drift(x.copy(), np.zeros((n, 3)), f, np.ones(n), np.ones(n, np.uint8), 0.1,
-                        1.0, 0.1, box, periodic, x)
+                        1.0, 0.1, box, periodic, x, np.empty(n))
 
 
 @pytest.fixture(scope="module", params=[2, 3])

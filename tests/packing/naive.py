@@ -27,6 +27,18 @@ def pairs_within(x, r, box, periodic, skin):
     return out
 
 
+def pairs_closer_than(x, r, box, periodic, gap):
+    """Every pair (i, j), i < j, with d_ij < r_i + r_j + ``gap`` (minimum image), as a set:
+    all N² distances at once (numpy broadcasting), for checks over many steps."""
+    d = x[:, None, :] - x[None, :, :]
+    for a in range(3):
+        if periodic[a]:
+            d[..., a] -= box[a] * np.round(d[..., a] / box[a])
+    close = np.linalg.norm(d, axis=2) < r[:, None] + r[None, :] + gap
+    i, j = np.nonzero(np.triu(close, k=1))
+    return set(zip(i.tolist(), j.tolist()))
+
+
 def overlap(x, r, i, j, box, periodic):
     """σ_ij: overlap depth over the smaller diameter (``docs/packing.md``, overlap window)."""
     d = np.linalg.norm(separation(x, i, j, box, periodic))

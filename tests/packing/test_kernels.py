@@ -185,9 +185,12 @@ def test_kick_drift_caps_and_wraps():
     v = np.zeros((2, 3))
     f = np.array([[1e6, 0, 0], [0, 0, 0]])
     box, periodic = np.full(3, 10.0), np.ones(3, bool)
-    shift, kinetic = _kernels.kick_drift(x, v, f, np.ones(2), np.array([1, 0], np.uint8), 0.1,
-                                         0.0, 0.05, box, periodic, x.copy())
-    assert shift == pytest.approx(0.05)
+    x_build, shift = x.copy(), np.empty(2)
+    x_build[1, 0] = 4.9
+    max_shift, kinetic = _kernels.kick_drift(x, v, f, np.ones(2), np.array([1, 0], np.uint8),
+                                             0.1, 0.0, 0.05, box, periodic, x_build, shift)
+    np.testing.assert_allclose(shift, [0.05, 0.1])  # across the seam; the resting one's build
+    assert max_shift == pytest.approx(0.1)
     assert x[0, 0] == pytest.approx(0.04) and np.all(x[1] == 5.0)
     assert kinetic == pytest.approx(0.5 * 0.5 ** 2)
 
