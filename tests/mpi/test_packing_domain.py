@@ -153,8 +153,9 @@ def test_rebuild_test_and_step_totals_on_one_rank():
     assert not domain.needs_rebuild(comm, nlist, r.size, 0.2 * naive.SKIN, grown)
     grown[7] += 0.2 * naive.SKIN
     assert domain.needs_rebuild(comm, nlist, r.size, 0.2 * naive.SKIN, grown)
-    # a box shrunk by 1 − S brings a pair at the list range closer by (1 − S)(r_i + r_j + skin)
-    scale = 1.0 - 0.5 * naive.SKIN / (r.max() + 0.5 * naive.SKIN)
+    # a box shrunk by 1 − S brings a pair at the list range closer by (1 − S)(r_i + r_j + skin):
+    # the two largest spheres decide
+    scale = 1.0 - naive.SKIN / (np.sort(r)[-2:].sum() + naive.SKIN)
     assert not domain.needs_rebuild(comm, nlist, r.size, 0.0, None, 1.0 - 0.99 * (1.0 - scale))
     assert domain.needs_rebuild(comm, nlist, r.size, 0.0, None, 1.0 - 1.01 * (1.0 - scale))
     converged = np.arange(r.size) % 3 == 0
@@ -189,6 +190,7 @@ def warm_cache():
                     c, z)
     _kernels.kick_drift(x.copy(), np.zeros((n, 3)), f, np.ones(n), np.ones(n, np.uint8), 0.1,
                         1.0, 0.1, box, periodic, x, np.empty(n))
+    local.nlist.needs_rebuild(np.zeros(n), r)
 
 
 @pytest.fixture(scope="module", params=[2, 3])

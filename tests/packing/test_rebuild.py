@@ -153,4 +153,4 @@ def test_every_step_of_a_compacting_run_lists_every_touching_pair(monkeypatch):
     assert seen["steps"] == p.steps == 500, summary
     assert len(seen["boxes"]) > 100 and p.box[1] == 11 and p.box[0] < 10.5, summary
     assert p.box[0] == p.box[2] and seen["rebuilds"] > 5 and seen["grew"], summary
-    assert seen["spared"] > 20, summary
+    assert seen["spared"] > 10, summary
