@@ -244,7 +244,7 @@ def distributed_steps(x, r, typ, box, periodic, steps, how, fail_rank=None):
         if fail_rank == RANK and step == steps // 2:
             raise RuntimeError(f"rank {RANK} fails on purpose in step {step}")
         local.halo.update(local.x)
-        totals = domain.step_totals(COMM, np.zeros(n, bool), np.zeros(n), kinetic, max_shift)
+        domain.step_totals(COMM, np.zeros(n, bool), np.zeros(n), kinetic, max_shift)  # as engine
         if domain.needs_rebuild(COMM, local.nlist, n, shift):
             before = owned["ids"].copy()
             partition, owned, local = rebuild(partition, owned, local)
