@@ -48,6 +48,7 @@ from pipeline_common import (
 from voxelize.io import read_image, read_image_header
 
 from . import _kernels, _kernels_blockwise
+from .blockresume import MeasureCheckpoint, blocks_path
 from .blocks import FileSource
 from .checkpoint import (
     analyse_resumable,
@@ -171,7 +172,8 @@ def blockwise_estimate(shape, chunks, config: AnalysisConfig, periodic, voxel_si
 
 
 # ---------------------------------------------------------------------------------------
-# Sharing the blocks between MPI ranks (comm None: one process does all).
+# Sharing the blocks between MPI ranks (comm None: one process does all) for chords and
+# connectivity; the other measures share them through their passes (analysis.blockresume).
 # ---------------------------------------------------------------------------------------
 def _share(items, comm) -> list:
     """This rank's items: every size-th, from its rank on."""
@@ -184,82 +186,92 @@ def _total(value, comm):
     return value if comm is None else comm.allreduce(value)
 
 
-def max_op():
-    """MPI's MAX reduction (mpi4py is imported only under MPI)."""
-    from mpi4py import MPI
-    return MPI.MAX
-
-
-def _gathered(value, comm) -> list:
-    """``value`` of every rank, in rank order."""
-    return [value] if comm is None else comm.allgather(value)
-
-
 # ---------------------------------------------------------------------------------------
 # The measures.
 # ---------------------------------------------------------------------------------------
-def blockwise_porosity(source, block, comm=None) -> Porosity:
+def _plan(block) -> dict:
+    """How a pass cuts the image (the JSON a checkpoint must match)."""
+    return {"block": np.broadcast_to(np.asarray(block, dtype=np.int64), (3,)).tolist()}
+
+
+def blockwise_porosity(source, block, comm=None, checkpoint=None) -> Porosity:
     """:func:`analysis.porosity.porosity` of ``source``, block by block (``comm``: the MPI
-    communicator whose ranks share the blocks, as for every measure here)."""
+    communicator whose ranks share the blocks, as for every measure here; ``checkpoint``: a
+    :class:`analysis.blockresume.MeasureCheckpoint` to save the blocks done in and resume
+    from, as for every measure but chords and connectivity)."""
     nx, ny, nz = source.shape
-    count = [np.zeros(n, dtype=np.int64) for n in source.shape]
-    for lo, hi in _share(source.blocks(block), comm):
-        pore = source.read_pore(lo, hi, (False,) * 3)[0]
-        count[0][lo[0]:hi[0]] += np.count_nonzero(pore, axis=(1, 2))
-        plane_yz = np.count_nonzero(pore, axis=0)
-        count[1][lo[1]:hi[1]] += plane_yz.sum(axis=1)
-        count[2][lo[2]:hi[2]] += plane_yz.sum(axis=0)
-        del pore                                # before the next block is read
-    count = [_total(c, comm) for c in count]
+    checkpoint = checkpoint or MeasureCheckpoint.none("porosity", comm)
+    state = {axis: np.zeros(n, dtype=np.int64) for axis, n in zip("xyz", source.shape)}
+    with checkpoint.blocks("blocks", source.blocks(block), _plan(block), state) as run:
+        for lo, hi in run:
+            count = run.state
+            pore = source.read_pore(lo, hi, (False,) * 3)[0]
+            count["x"][lo[0]:hi[0]] += np.count_nonzero(pore, axis=(1, 2))
+            plane_yz = np.count_nonzero(pore, axis=0)
+            count["y"][lo[1]:hi[1]] += plane_yz.sum(axis=1)
+            count["z"][lo[2]:hi[2]] += plane_yz.sum(axis=0)
+            del pore                            # before the next block is read
+    count = [run.total[axis] for axis in "xyz"]
     total = int(count[0].sum())
     return Porosity(total=float(total / (nx * ny * nz)), profile_x=count[0] / (ny * nz),
                     profile_y=count[1] / (nx * nz), profile_z=count[2] / (nx * ny))
 
 
-def blockwise_minkowski(source, block, connectivity=6, periodic=False, comm=None):
+def blockwise_minkowski(source, block, connectivity=6, periodic=False, comm=None,
+                        checkpoint=None):
     """:func:`analysis.minkowski.minkowski_functionals` of ``source``, block by block."""
     check_connectivity(connectivity)
     periodic = as_periodic(periodic)
     if any(n < 2 for n, p in zip(source.shape, periodic) if not p):
         raise ValueError(f"pore: a non-periodic axis needs at least 2 voxels, "
                          f"shape {source.shape}")
-    histogram = np.zeros(256, dtype=np.int64)
+    checkpoint = checkpoint or MeasureCheckpoint.none("minkowski", comm)
     no_wrap = np.zeros(3, dtype=bool)
-    for lo, hi in _share(source.blocks(block), comm):
-        # the cells starting in the block: one voxel more upwards (wrapped or clipped)
-        pore = source.read_pore(lo, hi, periodic, 0, 1)[0].view(np.uint8)
-        histogram += _kernels.configuration_histogram(pore, no_wrap,
-                                                      _kernels._n_chunks(pore.shape[0]))
-        del pore
-    return minkowski_from_histogram(_total(histogram, comm), source.voxel_size, connectivity)
+    state = {"histogram": np.zeros(256, dtype=np.int64)}
+    with checkpoint.blocks("blocks", source.blocks(block), _plan(block), state) as run:
+        for lo, hi in run:
+            # the cells starting in the block: one voxel more upwards (wrapped or clipped)
+            pore = source.read_pore(lo, hi, periodic, 0, 1)[0].view(np.uint8)
+            run.state["histogram"] += _kernels.configuration_histogram(
+                pore, no_wrap, _kernels._n_chunks(pore.shape[0]))
+            del pore
+    return minkowski_from_histogram(run.total["histogram"], source.voxel_size, connectivity)
 
 
-def blockwise_types(source, block, periodic=False, comm=None):
+def blockwise_types(source, block, periodic=False, comm=None, checkpoint=None):
     """:func:`analysis.types.type_statistics` of ``source``, block by block."""
     periodic = as_periodic(periodic)
+    checkpoint = checkpoint or MeasureCheckpoint.none("types", comm)
     directions = lattice_directions()[0].astype(np.int64)
     n_labels = max(len(source.type_names) + 1, 2)
-    pairs = np.zeros((len(directions), n_labels, n_labels), dtype=np.int64)
-    volume = np.zeros(n_labels, dtype=np.int64)
-    for lo, hi in _share(source.blocks(block), comm):
-        box, core = source.read_box(lo, hi, periodic, 1, 1)
-        pairs, volume = _padded(pairs, volume, int(box.max()) + 1)
-        n_labels = volume.size
-        core_lo = np.array([s.start for s in core], dtype=np.int64)
-        core_hi = np.array([s.stop for s in core], dtype=np.int64)
-        pairs += _kernels_blockwise.pair_label_counts_core(
-            box, n_labels, directions, core_lo, core_hi, _kernels._n_chunks(hi[0] - lo[0]))
-        for plane in box[core]:                 # plane by plane: no int64 copy of the box
-            volume += np.bincount(plane.ravel(), minlength=n_labels)
-        del box
-    parts = _gathered((pairs, volume), comm)
-    n_labels = max(v.size for _, v in parts)
-    pairs, volume = _padded(pairs[:, :0, :0], volume[:0], n_labels)
-    for rank_pairs, rank_volume in parts:
-        pairs += _padded(rank_pairs, rank_volume, n_labels)[0]
-        volume += _padded(rank_pairs, rank_volume, n_labels)[1]
-    return types_from_counts(pairs, volume, source.shape, source.voxel_size,
-                             source.type_names, periodic)
+    state = {"pairs": np.zeros((len(directions), n_labels, n_labels), dtype=np.int64),
+             "volume": np.zeros(n_labels, dtype=np.int64)}
+    with checkpoint.blocks("blocks", source.blocks(block), _plan(block), state,
+                           _summed_pairs) as run:
+        for lo, hi in run:
+            box, core = source.read_box(lo, hi, periodic, 1, 1)
+            pairs, volume = _padded(run.state["pairs"], run.state["volume"],
+                                    int(box.max()) + 1)
+            n_labels = volume.size
+            core_lo = np.array([s.start for s in core], dtype=np.int64)
+            core_hi = np.array([s.stop for s in core], dtype=np.int64)
+            pairs += _kernels_blockwise.pair_label_counts_core(
+                box, n_labels, directions, core_lo, core_hi, _kernels._n_chunks(hi[0] - lo[0]))
+            for plane in box[core]:             # plane by plane: no int64 copy of the box
+                volume += np.bincount(plane.ravel(), minlength=n_labels)
+            run.state = {"pairs": pairs, "volume": volume}
+            del box
+    return types_from_counts(run.total["pairs"], run.total["volume"], source.shape,
+                             source.voxel_size, source.type_names, periodic)
+
+
+def _summed_pairs(states) -> dict:
+    """The label pair counts and volumes of the ranks' states, summed over the labels
+    any of them saw."""
+    n_labels = max(state["volume"].size for state in states)
+    padded = [_padded(state["pairs"], state["volume"], n_labels) for state in states]
+    return {"pairs": sum(pairs for pairs, _ in padded),
+            "volume": sum(volume for _, volume in padded)}
 
 
 def _padded(pairs, volume, n_labels):
@@ -524,7 +536,7 @@ def _clusters_result(clusters, closed_volume, closed_first, periodic, connectivi
 
 
 def blockwise_s2(source, block, periodic=True, r_max=None, bin_width=None, bin_edges=None,
-                 comm=None):
+                 comm=None, checkpoint=None):
     """:func:`analysis.correlation.two_point_correlation` of ``source``, block by block.
 
     Each block (zero-padded by the halo) is cross-correlated with its box extended by the
@@ -537,40 +549,47 @@ def blockwise_s2(source, block, periodic=True, r_max=None, bin_width=None, bin_e
     lags = s2_lags(source.shape, periodic, h, r_max, bin_width)
     halo = np.maximum(lags.reach_lo, lags.reach_hi)
     window = tuple(int(n) for n in lags.reach_lo + lags.reach_hi + 1)   # lag d at d mod size
-    counts = np.zeros(window, np.int64)
     lag_index = [np.arange(-lo, hi + 1) for lo, hi in zip(lags.reach_lo, lags.reach_hi)]
     at = np.ix_(*[d % w for d, w in zip(lag_index, window)])
-    n_pore = 0
-    for lo, hi in _share(source.blocks(block), comm):
-        pore, core = source.read_pore(lo, hi, periodic, halo, halo)
-        size = tuple(int(b + 2 * g) for b, g in zip(np.subtract(hi, lo), halo))
-        start = [c.start for c in core]            # where the box starts, from lo - halo
-        offset = [int(g - s) for g, s in zip(halo, start)]
-        centre = np.zeros(size)
-        centre[tuple(slice(int(g), int(g) + b) for g, b in zip(halo, np.subtract(hi, lo)))] \
-            = pore[core]
-        n_pore += int(np.count_nonzero(pore[core]))
-        centre_spectrum = np.conjugate(scipy.fft.rfftn(centre, workers=-1, overwrite_x=True))
-        del centre
-        extended = np.zeros(size)
-        extended[tuple(slice(o, o + n) for o, n in zip(offset, pore.shape))] = pore
-        del pore
-        spectrum = scipy.fft.rfftn(extended, workers=-1, overwrite_x=True)
-        del extended
-        spectrum *= centre_spectrum
-        del centre_spectrum
-        corr = scipy.fft.irfftn(spectrum, s=size, workers=-1, overwrite_x=True)
-        del spectrum
-        pick = corr[np.ix_(*[d % s for d, s in zip(lag_index, size)])]
-        exact = np.rint(pick)
-        if np.abs(pick - exact).max(initial=0.0) > 0.25:
-            raise ArithmeticError(f"S2 block {lo}: FFT pair counts off by "
-                                  f"{np.abs(pick - exact).max():.3g} (expected < 0.25)")
-        counts[at] += exact.astype(np.int64)
-        del corr, pick, exact
-    counts, n_pore = _total(counts, comm), _total(n_pore, comm)
-    return s2_from_correlation(counts.astype(np.float64), lags,
-                               float(n_pore / np.prod(source.shape)), bin_edges)
+    checkpoint = checkpoint or MeasureCheckpoint.none("s2", comm)
+    state = {"counts": np.zeros(window, np.int64), "n_pore": 0}
+    with checkpoint.blocks("blocks", source.blocks(block), _plan(block), state) as run:
+        for lo, hi in run:
+            _s2_block(source, lo, hi, periodic, halo, lag_index, at, run.state)
+    return s2_from_correlation(run.total["counts"].astype(np.float64), lags,
+                               float(run.total["n_pore"] / np.prod(source.shape)), bin_edges)
+
+
+def _s2_block(source, lo, hi, periodic, halo, lag_index, at, state) -> None:
+    """Add the exact pair counts of the lags from the voxels of block [lo, hi) to
+    ``state["counts"]`` (at the window indices ``at``), its pore voxels to
+    ``state["n_pore"]``."""
+    pore, core = source.read_pore(lo, hi, periodic, halo, halo)
+    size = tuple(int(b + 2 * g) for b, g in zip(np.subtract(hi, lo), halo))
+    start = [c.start for c in core]                # where the box starts, from lo - halo
+    offset = [int(g - s) for g, s in zip(halo, start)]
+    centre = np.zeros(size)
+    centre[tuple(slice(int(g), int(g) + b) for g, b in zip(halo, np.subtract(hi, lo)))] \
+        = pore[core]
+    state["n_pore"] += int(np.count_nonzero(pore[core]))
+    centre_spectrum = np.conjugate(scipy.fft.rfftn(centre, workers=-1, overwrite_x=True))
+    del centre
+    extended = np.zeros(size)
+    extended[tuple(slice(o, o + n) for o, n in zip(offset, pore.shape))] = pore
+    del pore
+    spectrum = scipy.fft.rfftn(extended, workers=-1, overwrite_x=True)
+    del extended
+    spectrum *= centre_spectrum
+    del centre_spectrum
+    corr = scipy.fft.irfftn(spectrum, s=size, workers=-1, overwrite_x=True)
+    del spectrum
+    pick = corr[np.ix_(*[d % s for d, s in zip(lag_index, size)])]
+    del corr
+    exact = np.rint(pick)
+    if np.abs(pick - exact).max(initial=0.0) > 0.25:
+        raise ArithmeticError(f"S2 block {lo}: FFT pair counts off by "
+                              f"{np.abs(pick - exact).max():.3g} (expected < 0.25)")
+    state["counts"][at] += exact.astype(np.int64)
 
 
 def _merge_tables(tables) -> tuple[np.ndarray, np.ndarray]:
@@ -581,6 +600,42 @@ def _merge_tables(tables) -> tuple[np.ndarray, np.ndarray]:
     counts = np.concatenate([t[1] for t in tables])
     distinct, index = np.unique(values, return_inverse=True)
     return distinct, np.bincount(index, weights=counts, minlength=distinct.size).astype(np.int64)
+
+
+def _no_table() -> dict:
+    """An empty table of value -> count, as a pass state."""
+    return {"values": np.zeros(0, np.float32), "counts": np.zeros(0, np.int64)}
+
+
+def _merged_tables(states) -> dict:
+    """The ranks' tables merged (:func:`_merge_tables`); of their other values (the
+    largest distance, the halo reached) the largest."""
+    values, counts = _merge_tables([(state["values"], state["counts"]) for state in states])
+    return {**{name: max(state[name] for state in states) for name in states[0]},
+            "values": values, "counts": counts}
+
+
+def _thickness_block(source, lo, hi, periodic, grow, h, threads) -> np.ndarray:
+    """The local thickness (µm) on block [lo, hi): the distances on its box with a halo
+    of ``grow`` made exact by an EDT of the box with halo ``2 grow``, the ridge and its
+    balls painted on that box."""
+    no_wrap = np.zeros(3, dtype=bool)
+    pore, core = source.read_pore(lo, hi, periodic, 2 * grow, 2 * grow)
+    dist = edt.edt(pore, black_border=False, parallel=threads)
+    del pore
+    inner = tuple(slice(max(c.start - grow, 0), min(c.stop + grow, n))
+                  for c, n in zip(core, dist.shape))
+    dist = np.ascontiguousarray(dist[inner])
+    chunks = _kernels._n_chunks(dist.shape[0])
+    dist_sq = _kernels.squared_radii(dist, False, chunks)
+    del dist
+    centres, radius_sq = _kernels.distance_ridge(dist_sq, no_wrap, chunks)
+    shape = dist_sq.shape
+    del dist_sq
+    painted = _kernels.paint_balls(shape, centres, radius_sq, h, no_wrap, chunks)
+    del centres, radius_sq
+    own = tuple(slice(c.start - i.start, c.stop - i.start) for c, i in zip(core, inner))
+    return painted[own]
 
 
 def _exact_distances(source, lo, hi, periodic, halo, threads, budget):
@@ -626,7 +681,7 @@ def _exact_distances(source, lo, hi, periodic, halo, threads, budget):
 
 
 def blockwise_psd(source, block, periodic=False, bins=50, budget=None,
-                  thickness_block=None, comm=None) -> PoreSizeTables:
+                  thickness_block=None, comm=None, checkpoint=None) -> PoreSizeTables:
     """:func:`analysis.poresize.pore_size_distribution` of ``source``, block by block.
 
     Two passes. (1) The distance to the solid of every block, from a box whose halo holds
@@ -650,22 +705,25 @@ def blockwise_psd(source, block, periodic=False, bins=50, budget=None,
     periodic = as_periodic(periodic)
     h = check_voxel_size(source.voxel_size)
     threads = numba.get_num_threads()
-    no_wrap = np.zeros(3, dtype=bool)
     budget = available_memory_bytes() if budget is None else budget
-    halo, radius, distance_tables = 2, 0.0, []
-    for lo, hi in _share(source.blocks(block), comm):
-        parts, halo = _exact_distances(source, lo, hi, periodic, halo, threads, budget)
-        for dist in parts:
-            radius = max(radius, float(dist.max()))
-            scaled = dist.copy()
-            scaled *= h
-            distance_tables.append(np.unique(scaled[dist > 0], return_counts=True))
-            del dist, scaled
-        del parts
-    distance_values, distance_counts = _merge_tables(
-        [t for tables in _gathered(distance_tables, comm) for t in tables])
-    del distance_tables
-    radius = radius if comm is None else comm.allreduce(radius, op=max_op())
+    checkpoint = checkpoint or MeasureCheckpoint.none("psd", comm)
+    state = {**_no_table(), "radius": 0.0, "halo": 2}
+    with checkpoint.blocks("distance", source.blocks(block), _plan(block), state,
+                           _merged_tables) as run:
+        for lo, hi in run:
+            parts, run.state["halo"] = _exact_distances(source, lo, hi, periodic,
+                                                         run.state["halo"], threads, budget)
+            tables = [(run.state["values"], run.state["counts"])]
+            for dist in parts:
+                run.state["radius"] = max(run.state["radius"], float(dist.max()))
+                scaled = dist.copy()
+                scaled *= h
+                tables.append(np.unique(scaled[dist > 0], return_counts=True))
+                del dist, scaled
+            del parts
+            run.state["values"], run.state["counts"] = _merge_tables(tables)
+    distance_values, distance_counts = run.total["values"], run.total["counts"]
+    radius = run.total["radius"]
     grow = int(np.ceil(radius)) + 1
     if radius == 0.0:                              # no pore voxel: nothing to paint
         thickness_block = ()
@@ -678,27 +736,16 @@ def blockwise_psd(source, block, periodic=False, bins=50, budget=None,
                      f"local thickness in blocks of {thickness_block} voxels with a halo of "
                      f"{2 * grow} (largest inscribed radius {radius:.1f} voxels)",
                      "raise analysis.memory", limit_bytes=budget)
-    thickness_tables = []
-    for lo, hi in _share(source.blocks(thickness_block) if thickness_block else (), comm):
-        pore, core = source.read_pore(lo, hi, periodic, 2 * grow, 2 * grow)
-        dist = edt.edt(pore, black_border=False, parallel=threads)
-        del pore
-        inner = tuple(slice(max(c.start - grow, 0), min(c.stop + grow, n))
-                      for c, n in zip(core, dist.shape))
-        dist = np.ascontiguousarray(dist[inner])
-        chunks = _kernels._n_chunks(dist.shape[0])
-        dist_sq = _kernels.squared_radii(dist, False, chunks)
-        del dist
-        centres, radius_sq = _kernels.distance_ridge(dist_sq, no_wrap, chunks)
-        shape = dist_sq.shape
-        del dist_sq
-        painted = _kernels.paint_balls(shape, centres, radius_sq, h, no_wrap, chunks)
-        own = tuple(slice(c.start - i.start, c.stop - i.start) for c, i in zip(core, inner))
-        thickness = painted[own]
-        thickness_tables.append(np.unique(thickness[thickness > 0], return_counts=True))
-        del painted, thickness, centres, radius_sq
-    thickness_values, thickness_counts = _merge_tables(
-        [t for tables in _gathered(thickness_tables, comm) for t in tables])
+    blocks = source.blocks(thickness_block) if thickness_block else ()
+    with checkpoint.blocks("thickness", blocks, {**_plan(thickness_block or 0), "grow": grow},
+                           _no_table(), _merged_tables) as run:
+        for lo, hi in run:
+            thickness = _thickness_block(source, lo, hi, periodic, grow, h, threads)
+            run.state["values"], run.state["counts"] = _merge_tables(
+                [(run.state["values"], run.state["counts"]),
+                 np.unique(thickness[thickness > 0], return_counts=True)])
+            del thickness
+    thickness_values, thickness_counts = run.total["values"], run.total["counts"]
     edges = radius_bin_edges(float(distance_values[-1]) if distance_values.size else h, bins)
     lt_hist = np.histogram(thickness_values, bins=edges, weights=thickness_counts)[0]
     dt_hist = np.histogram(distance_values, bins=edges, weights=distance_counts)[0]
@@ -727,9 +774,11 @@ def analyse_blockwise(source, config: AnalysisConfig | None = None, *, progress=
         The output the run will write. Given (with ``source.attrs["image_sha256"]``), each
         finished measure is saved beside it and a rerun reuses the measures a killed run
         finished, as :func:`analysis.checkpoint.analyse_resumable` does in memory (the same
-        partial folder, a key of their own).
+        partial folder, a key of their own); the measures of :data:`RESUMABLE` also save
+        the blocks they have done every ``config.checkpoint_seconds``, and a rerun goes on
+        after them (:mod:`analysis.blockresume`).
     fresh : bool
-        Ignore (and replace) saved measures.
+        Ignore (and replace) saved measures and checkpoints.
 
     Raises
     ------
@@ -749,18 +798,18 @@ def analyse_blockwise(source, config: AnalysisConfig | None = None, *, progress=
     if comm is not None:                        # one plan for all ranks
         budget = comm.bcast(budget, root=0)
     plan = blockwise_estimate(source.shape, source.chunks, config, periodic, h, budget)
-    runners = {
-        "porosity": lambda b: blockwise_porosity(source, b, comm),
-        "connectivity": lambda b: blockwise_connectivity(source, b, config.connectivity,
-                                                         periodic, budget, comm),
-        "minkowski": lambda b: blockwise_minkowski(source, b, config.connectivity, periodic,
-                                                   comm),
-        "s2": lambda b: blockwise_s2(source, b, periodic, config.s2_r_max, config.s2_bin_width,
-                                     comm=comm),
-        "chords": lambda b: blockwise_chords(source, b, periodic, comm),
-        "psd": lambda b: blockwise_psd(source, b, periodic, config.psd_bins, budget,
-                                       config.block, comm),
-        "types": lambda b: blockwise_types(source, b, periodic, comm),
+    runners = {                                 # (block edge, MeasureCheckpoint)
+        "porosity": lambda b, c: blockwise_porosity(source, b, comm, c),
+        "connectivity": lambda b, c: blockwise_connectivity(source, b, config.connectivity,
+                                                            periodic, budget, comm),
+        "minkowski": lambda b, c: blockwise_minkowski(source, b, config.connectivity,
+                                                      periodic, comm, c),
+        "s2": lambda b, c: blockwise_s2(source, b, periodic, config.s2_r_max,
+                                        config.s2_bin_width, comm=comm, checkpoint=c),
+        "chords": lambda b, c: blockwise_chords(source, b, periodic, comm),
+        "psd": lambda b, c: blockwise_psd(source, b, periodic, config.psd_bins, budget,
+                                          config.block, comm, c),
+        "types": lambda b, c: blockwise_types(source, b, periodic, comm, c),
     }
     attrs = {k: source.attrs[k] for k in ("solid_fraction_voxels", "solid_fraction_continuum",
                                           "source", "image_sha256", "image_path")
@@ -777,26 +826,36 @@ def analyse_blockwise(source, config: AnalysisConfig | None = None, *, progress=
     results, seconds = {}, {}
     for done, name in enumerate(config.measures):
         start = time.perf_counter()
-        reused = saved.load(name)
+        reused, resumed = saved.load(name), 0
         if reused is None:
-            results[name] = runners[name](plan[name]["block"])
-            seconds[name] = time.perf_counter() - start
+            checkpoint = saved.checkpoint(name)
+            results[name] = runners[name](plan[name]["block"], checkpoint)
+            seconds[name], resumed = checkpoint.seconds(), checkpoint.resumed
             saved.save(name, result({name: seconds[name]}, **{name: results[name]}))
+            checkpoint.discard()
         else:
             results[name], seconds[name] = getattr(reused, name), reused.seconds[name]
         line.update(done + 1, force=True, measure=name, block=plan[name]["block"],
-                    reused=int(reused is not None), seconds=time.perf_counter() - start)
+                    reused=int(reused is not None), resumed_blocks=resumed,
+                    seconds=time.perf_counter() - start)
     return result(seconds, **results)
 
 
+#: The measures whose passes over the blocks are checkpointed (docs/analysis.md says why
+#: these: the others take minutes even on 2048^3 voxels).
+RESUMABLE = ("porosity", "minkowski", "s2", "psd", "types")
+
+
 class _SavedMeasures:
-    """The measures of a blockwise run kept beside its output (:mod:`analysis.checkpoint`):
-    rank 0 reads and writes them, and tells the other ranks what it found."""
+    """The measures of a blockwise run kept beside its output (:mod:`analysis.checkpoint`),
+    and the checkpoints of the blocks of the measure that runs
+    (:mod:`analysis.blockresume`): rank 0 reads and writes them, and tells the other ranks
+    what it found."""
 
     def __init__(self, output, image_attrs, config, fresh, comm, progress):
         self.enabled = output is not None and "image_sha256" in image_attrs
         self.writer = comm is None or comm.rank == 0
-        self.comm, self.fresh, self.config = comm, fresh, config
+        self.comm, self.fresh, self.config, self.progress = comm, fresh, config, progress
         if self.enabled:
             self.folder = partial_folder(output)
             self.key = run_key(image_attrs["image_sha256"], config, blockwise=True)
@@ -814,6 +873,15 @@ class _SavedMeasures:
         """Keep the single-measure ``result`` of ``name`` for a rerun."""
         if self.enabled and self.writer:
             save_measure(self.folder, self.key, name, result)
+
+    def checkpoint(self, name) -> MeasureCheckpoint:
+        """The checkpoints of the blocks of ``name`` (none for a measure not in
+        :data:`RESUMABLE`, without an output, or with ``checkpoint_seconds: null``)."""
+        interval = self.config.checkpoint_seconds
+        if not self.enabled or name not in RESUMABLE or interval is None:
+            return MeasureCheckpoint.none(name, self.comm)
+        return MeasureCheckpoint(blocks_path(self.folder, name), self.key, name, interval,
+                                 self.comm, self.progress, self.fresh)
 
 
 def uses_blockwise(shape, config: AnalysisConfig, periodic, voxel_size) -> bool:

@@ -57,10 +57,12 @@ def partial_folder(output) -> Path:
 
 def run_key(image_sha256: str, config: AnalysisConfig, blockwise: bool = False) -> str:
     """What a partial result must match to be reused: the image, the config (which other
-    measures are selected aside: a measure does not depend on them), the code versions and
-    whether it was computed block by block (S2 and the PSD mean agree with the in-memory
-    ones to rounding, not bit for bit, so the two are not mixed)."""
-    settings = {k: v for k, v in config.to_dict().items() if k != "measures"}
+    measures are selected and how often the blocks are checkpointed aside: a measure does
+    not depend on them), the code versions and whether it was computed block by block (S2
+    and the PSD mean agree with the in-memory ones to rounding, not bit for bit, so the two
+    are not mixed)."""
+    settings = {k: v for k, v in config.to_dict().items()
+                if k not in ("measures", "checkpoint_seconds")}
     identity = {"image": image_sha256, "config": settings, "versions": versions()}
     if blockwise:
         identity["mode"] = "blockwise"

@@ -75,6 +75,10 @@ class AnalysisConfig:
     block : int or None
         Edge of the blocks in voxels (default: the largest multiple of the file's chunk
         edge that fits the budget).
+    checkpoint_seconds : float or None
+        Blockwise: seconds of wall time between checkpoints of the blocks a measure has
+        done (:mod:`analysis.blockresume`; 0: after every block); None: none (a killed
+        measure starts again from its first block). Default 60.
     """
 
     measures: tuple = MEASURES
@@ -88,6 +92,7 @@ class AnalysisConfig:
     memory: object = None
     blockwise: object = "auto"
     block: int | None = None
+    checkpoint_seconds: float | None = 60.0
 
     def __post_init__(self):
         measures = self.measures
@@ -127,6 +132,14 @@ class AnalysisConfig:
         if self.block is not None and (isinstance(self.block, bool)
                                        or not isinstance(self.block, int) or self.block < 2):
             raise ConfigError("analysis.block", self.block, "null or an integer >= 2 (voxels)")
+        seconds = self.checkpoint_seconds
+        if seconds is not None and (isinstance(seconds, bool) or not isinstance(seconds, Real)
+                                    or not 0 <= seconds < float("inf")):
+            raise ConfigError("analysis.checkpoint_seconds", seconds,
+                              "null (no checkpoints within a blockwise measure) or a finite "
+                              "number of seconds >= 0 (0: after every block)")
+        if seconds is not None:
+            object.__setattr__(self, "checkpoint_seconds", float(seconds))
 
     @property
     def budget_bytes(self) -> int | None:
