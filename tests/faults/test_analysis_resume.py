@@ -4,6 +4,8 @@ uninterrupted run; nothing is left after success."""
 import dataclasses
 import io
 import json
+import os
+import signal
 import time
 
 import h5py
@@ -18,7 +20,7 @@ from analysis.io import read_analysis
 from pipeline_common import code_version, provenance
 from voxelize.io import read_image, write_image
 
-from .conftest import kill, run_cli, start
+from .conftest import kill, run_cli, start, wait_for
 
 
 def _image(path, n, seed=4):
@@ -205,3 +207,49 @@ def test_analysis_killed_then_rerun_reuses_finished_measures_and_equals_uninterr
     for name in a:
         if isinstance(a[name], np.ndarray):
             np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGKILL,
+                                    pytest.param(signal.SIGTERM, marks=pytest.mark.slow)])
+def test_blockwise_measure_killed_halfway_resumes_after_its_saved_blocks(tmp_path, signum):
+    _image(tmp_path / "image.h5", 40)
+    study = tmp_path / "study.yaml"
+    study.write_text("analysis: {blockwise: true, block: 8, checkpoint_seconds: 0, psd_bins: 20,\n"
+                     "           measures: [porosity, psd]}\n")
+    args = ["-m", "analysis", tmp_path / "image.h5", "--config", study]
+    straight = run_cli(*args, "-o", tmp_path / "ref.h5", "--json", tmp_path / "ref.json", timeout=300)
+    assert straight.returncode == 0, straight.stderr
+
+    out = tmp_path / "killed"
+    out.mkdir()
+    job = [*args, "-o", out / "analysis.h5", "--json", out / "analysis.json"]
+    proc = start(*job)
+    checkpoint = ckpt.partial_folder(out / "analysis.h5") / "psd.blocks.h5"
+    wait_for(checkpoint, proc, timeout=300)  # after the first of 125 blocks, each then saved
+    time.sleep(np.random.default_rng(signum).uniform(0.0, 0.2))
+    if signum == signal.SIGKILL:
+        kill(proc)
+    else:  # the block that runs is finished and saved, then the run ends
+        os.killpg(proc.pid, signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 143, err
+        assert "analysis: interrupted by SIGTERM" in err.decode()
+    assert checkpoint.exists() and not (checkpoint.parent / "psd.h5").exists()
+    with h5py.File(checkpoint) as f:
+        done, blocks = int(f["passes/0"].attrs["done"]), int(f["passes/0"].attrs["blocks"])
+    assert 0 < done < blocks == 125
+
+    rerun = run_cli(*job, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    assert "measure=porosity, block=8, reused=1" in rerun.stderr
+    assert f"analysis: psd: resuming its distance pass after {done} of 125 blocks" in rerun.stderr
+    assert f"measure=psd, block=8, reused=0, resumed_blocks={done}," in rerun.stderr
+    ref, got = (json.loads(p.read_text()) for p in (tmp_path / "ref.json", out / "analysis.json"))
+    assert {k: v for k, v in ref.items() if not k.startswith("seconds_")} == \
+           {k: v for k, v in got.items() if not k.startswith("seconds_")}
+    a, b = read_analysis(tmp_path / "ref.h5"), read_analysis(out / "analysis.h5")
+    assert sorted(a) == sorted(b)
+    for name in a:
+        if isinstance(a[name], np.ndarray):
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert sorted(p.name for p in out.iterdir()) == ["analysis.h5", "analysis.json"]
