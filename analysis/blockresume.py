@@ -200,6 +200,20 @@ class MeasureCheckpoint:
         ``combine`` makes one state of a list of them."""
         return BlockPass(self, stage, list(items), plan, state, combine)
 
+    def agreed(self, due) -> tuple[bool, bool]:
+        """Whether rank 0's ``due`` holds, and whether any rank got SIGINT/SIGTERM (then
+        every rank raises it at :func:`raise_if_interrupted`); one reduction under MPI."""
+        signal = interrupt_pending()
+        if self.comm is None:
+            return due, signal is not None
+        from mpi4py import MPI
+
+        flags = np.array([signal or 0, due and self.writer], dtype=np.int64)
+        self.comm.Allreduce(MPI.IN_PLACE, flags, op=MPI.MAX)
+        if flags[0]:
+            interrupt_pending(self.comm)         # agreed by all: each rank raises it
+        return bool(flags[1]), bool(flags[0])
+
     def write(self, stage, plan, done, blocks, state) -> None:
         """Save the finished passes and this one (rank 0)."""
         if self.writer:
@@ -259,9 +273,7 @@ class BlockPass:
             done = min(first + size, n)
             if not owner.enabled or done == n:
                 continue
-            due = owner.writer and time.monotonic() - last >= owner.interval
-            due = due if comm is None else comm.bcast(due, root=0)
-            signal = interrupt_pending(comm)
+            due, signal = owner.agreed(time.monotonic() - last >= owner.interval)
             if due or signal:
                 states = [self.state] if comm is None else comm.gather(self.state, root=0)
                 owner.write(self.stage, self.plan, done, n,

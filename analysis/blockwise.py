@@ -611,8 +611,8 @@ def _merged_tables(states) -> dict:
     """The ranks' tables merged (:func:`_merge_tables`); of their other values (the
     largest distance, the halo reached) the largest."""
     values, counts = _merge_tables([(state["values"], state["counts"]) for state in states])
-    return {**{name: max(state[name] for state in states) for name in states[0]},
-            "values": values, "counts": counts}
+    return {**{name: max(state[name] for state in states) for name in states[0]
+               if name not in ("values", "counts")}, "values": values, "counts": counts}
 
 
 def _thickness_block(source, lo, hi, periodic, grow, h, threads) -> np.ndarray:
