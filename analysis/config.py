@@ -1,6 +1,7 @@
 """The ``analysis:`` section of a study config, validated on construction."""
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import asdict, dataclass, fields
 from numbers import Real
@@ -16,6 +17,19 @@ def _positive_or_none(key, value, what):
     if isinstance(value, bool) or not isinstance(value, Real) or not value > 0:
         raise ConfigError(f"analysis.{key}", value, f"null or a positive number ({what})")
     return float(value)
+
+
+def _seconds(key, value) -> float:
+    """A finite number of seconds >= 0 as a float."""
+    try:
+        seconds = float(value) if isinstance(value, Real) and not isinstance(value, bool) \
+            else math.nan
+    except OverflowError:                        # an int beyond the floats
+        seconds = math.inf
+    if not 0 <= seconds < math.inf:
+        raise ConfigError(f"analysis.{key}", value, "null (no checkpoints within a blockwise "
+                          "measure) or a finite number of seconds >= 0 (0: after every block)")
+    return seconds
 
 
 _UNITS = {"KiB": 2**10, "MiB": 2**20, "GiB": 2**30, "TiB": 2**40}
@@ -132,14 +146,9 @@ class AnalysisConfig:
         if self.block is not None and (isinstance(self.block, bool)
                                        or not isinstance(self.block, int) or self.block < 2):
             raise ConfigError("analysis.block", self.block, "null or an integer >= 2 (voxels)")
-        seconds = self.checkpoint_seconds
-        if seconds is not None and (isinstance(seconds, bool) or not isinstance(seconds, Real)
-                                    or not 0 <= seconds < float("inf")):
-            raise ConfigError("analysis.checkpoint_seconds", seconds,
-                              "null (no checkpoints within a blockwise measure) or a finite "
-                              "number of seconds >= 0 (0: after every block)")
-        if seconds is not None:
-            object.__setattr__(self, "checkpoint_seconds", float(seconds))
+        if self.checkpoint_seconds is not None:
+            object.__setattr__(self, "checkpoint_seconds",
+                               _seconds("checkpoint_seconds", self.checkpoint_seconds))
 
     @property
     def budget_bytes(self) -> int | None:

@@ -9,15 +9,15 @@ import signal
 import sys
 import types
 
+import h5py
 import numpy as np
 import pytest
 
-from analysis import AnalysisConfig
-from analysis import blockresume
+from analysis import AnalysisConfig, blockresume
 from analysis import blockwise as bw
 from analysis.blockresume import MeasureCheckpoint, blocks_path
 from analysis.blocks import ArraySource
-from analysis.checkpoint import partial_folder
+from analysis.checkpoint import partial_folder, run_key
 from pipeline_common import ConfigError, contract
 
 from .test_blockwise import IMAGES
@@ -257,7 +257,6 @@ def test_a_damaged_checkpoint_is_said_and_ignored(tmp_path, references, damage):
     elif damage == "garbage":
         data = bytearray(b"not a checkpoint" * 10)
     else:                                   # one byte of the saved distance table inverted
-        import h5py
         with h5py.File(path) as f:
             offset = f["passes/0/state/counts"].id.get_chunk_info(0).byte_offset
         data[offset] ^= 0xFF
@@ -279,8 +278,7 @@ def test_bad_checkpoint_seconds_are_refused(value):
         AnalysisConfig.from_mapping({"checkpoint_seconds": value})
 
 
-def test_the_interval_is_not_part_of_the_key_of_saved_measures(tmp_path):
-    from analysis.checkpoint import run_key
+def test_the_interval_is_not_part_of_the_key_of_saved_measures():
     assert run_key("x", AnalysisConfig(checkpoint_seconds=0)) == run_key("x", AnalysisConfig())
     assert AnalysisConfig.from_mapping({"checkpoint_seconds": 5}).checkpoint_seconds == 5.0
     assert AnalysisConfig.from_mapping({"checkpoint_seconds": None}).checkpoint_seconds is None
