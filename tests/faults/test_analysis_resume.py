@@ -1,6 +1,7 @@
 """Resumable analysis (analysis/checkpoint.py): a killed run keeps its finished measures, a
 rerun reuses them (only with the same image, config and code) and gives the outputs of an
-uninterrupted run; nothing is left after success."""
+uninterrupted run; nothing is left after success. Blockwise, a measure killed halfway goes
+on after the blocks it had saved (analysis/blockresume.py)."""
 import dataclasses
 import io
 import json
