@@ -13,9 +13,10 @@ pass after its saved blocks, from the saved state; sums of integers and exactly 
 tables make the result bit for bit the uninterrupted one.
 
 Under MPI a pass goes round by round: in the round starting at block k, rank r takes block
-k + r, as the uninterrupted run shares them. After each round rank 0 decides whether a
-checkpoint is due and broadcasts the decision; the ranks' states are gathered and combined
-on rank 0, which writes. After a resume rank 0 starts from the saved state and the other
+k + r, as the uninterrupted run shares them. After each round one reduction tells every rank
+whether rank 0's clock says a checkpoint is due and whether any rank got a signal; the
+ranks' states are then reduced pairwise onto rank 0 (the combination is exact, so its
+order does not matter), which writes. After a resume rank 0 starts from the saved state and the other
 ranks from an empty one, so any number of ranks continues any checkpoint.
 
 Checkpoint file (``analysis-blocks/1``): attributes ``format``, ``key``, ``measure``,
@@ -263,6 +264,22 @@ class BlockPass:
     def __exit__(self, *exc):
         return self._stack.__exit__(*exc)
 
+    def _combined(self, everywhere):
+        """The state of all ranks' blocks: on every rank, or on rank 0 only (None on the
+        others); reduced pairwise, so no rank holds more than two states at once."""
+        comm = self.owner.comm
+        if comm is None:
+            return self.combine([self.state])
+        from mpi4py import MPI
+
+        op = MPI.Op.Create(lambda a, b, _: self.combine([a, b]), commute=True)
+        try:
+            if everywhere:
+                return comm.allreduce(self.state, op=op)
+            return comm.reduce(self.state, op=op, root=0)
+        finally:
+            op.Free()
+
     def __iter__(self):
         owner, comm, n = self.owner, self.owner.comm, len(self.items)
         size, rank = (1, 0) if comm is None else (comm.size, comm.rank)
@@ -275,14 +292,12 @@ class BlockPass:
                 continue
             due, signal = owner.agreed(time.monotonic() - last >= owner.interval)
             if due or signal:
-                states = [self.state] if comm is None else comm.gather(self.state, root=0)
-                owner.write(self.stage, self.plan, done, n,
-                            self.combine(states) if owner.writer else None)
+                owner.write(self.stage, self.plan, done, n, self._combined(everywhere=False))
                 last = time.monotonic()
             if signal:
                 raise_if_interrupted()
         self.done = n
-        self.total = self.combine([self.state] if comm is None else comm.allgather(self.state))
+        self.total = self._combined(everywhere=True)
         if owner.enabled:
             owner.write(self.stage, self.plan, n, n, self.total)
             owner.finished.append((self.stage, self.plan, n, n, self.total))
