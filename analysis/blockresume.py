@@ -16,8 +16,8 @@ Under MPI a pass goes round by round: in the round starting at block k, rank r t
 k + r, as the uninterrupted run shares them. After each round one reduction tells every rank
 whether rank 0's clock says a checkpoint is due and whether any rank got a signal; the
 ranks' states are then reduced pairwise onto rank 0 (the combination is exact, so its
-order does not matter), which writes. After a resume rank 0 starts from the saved state and the other
-ranks from an empty one, so any number of ranks continues any checkpoint.
+order does not matter), which writes. After a resume rank 0 starts from the saved state
+and the other ranks from an empty one, so any number of ranks continues any checkpoint.
 
 Checkpoint file (``analysis-blocks/1``): attributes ``format``, ``key``, ``measure``,
 ``code`` and ``seconds`` (the measure's time so far); one group per pass, ``/passes/<i>``
@@ -183,6 +183,7 @@ class MeasureCheckpoint:
 
     @property
     def enabled(self) -> bool:
+        """Whether checkpoints are read and written."""
         return self.path is not None
 
     def seconds(self) -> float:
@@ -191,6 +192,7 @@ class MeasureCheckpoint:
         return self.earlier + time.perf_counter() - self.start
 
     def say(self, text) -> None:
+        """One line ``analysis: <measure>: text`` on ``progress`` (rank 0)."""
         if self.progress is not None and self.writer:
             print(f"analysis: {self.measure}: {text}", file=self.progress, flush=True)
 
