@@ -55,7 +55,7 @@ class Rasterizer:
         lo, hi : sequence of 3 int
             Index box, inside the grid.
         out : ndarray of uint8, optional
-            Where to write (shape ``hi - lo``); allocated if omitted.
+            Where to write (shape ``hi - lo``, C-contiguous); allocated if omitted.
 
         Returns
         -------
@@ -67,6 +67,8 @@ class Rasterizer:
         hi = np.asarray(hi, np.int64)
         if out is None:
             out = np.empty(tuple(hi - lo), np.uint8)
+        elif not out.flags.c_contiguous:
+            raise ValueError("Rasterizer.labels: out must be C-contiguous")
         first = lo // self.block_size
         last = (hi - 1) // self.block_size
         bi, bj, bk = np.meshgrid(*(np.arange(a, b + 1) for a, b in zip(first, last)),

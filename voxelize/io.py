@@ -21,9 +21,11 @@ default filter (gzip) is built into every HDF5: plain h5py and ParaView need no 
 from __future__ import annotations
 
 import json
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from pipeline_common import (
@@ -35,13 +37,12 @@ from pipeline_common import (
     read_dataset,
     versions,
 )
+from pipeline_common.chunks import DirectChunkWriter
 from pipeline_common.hdf5 import FILTERS, filter_options
 from pipeline_common.xdmf import (
     CellField,
-    as_view,
     sidecar_path,
     view_name,
-    view_selection,
     view_shape,
     write_sidecar,
 )
@@ -214,6 +215,11 @@ class ImageWriter:
     view : bool
         Also write each dataset x-fastest under ``/xdmf/`` for the ``.xdmf`` sidecar
         (:mod:`pipeline_common.xdmf`; the file grows by the compressed size once more).
+    threads : int, optional
+        Threads compressing the chunks of a block in parallel (default: numba's thread
+        count). Blocks of whole chunks are compressed by them and stored with
+        ``write_direct_chunk`` (:class:`pipeline_common.chunks.DirectChunkWriter`): the
+        file is the same as when h5py compresses them, chunk for chunk.
 
     Examples
     --------
@@ -223,18 +229,20 @@ class ImageWriter:
     """
 
     def __init__(self, path, shape, *, compression_name=DEFAULT_COMPRESSION,
-                 partial_volume=False, chunk_edge=CHUNK_EDGE, view=True):
+                 partial_volume=False, chunk_edge=CHUNK_EDGE, view=True, threads=None):
         self.path = Path(path)
         self.shape = tuple(int(n) for n in shape)
         self.chunks = chunk_shape(self.shape, chunk_edge)
         self._filter = compression(compression_name)
         self._partial_volume = partial_volume
         self._view = view
+        self._threads = numba.get_num_threads() if threads is None else int(threads)
         self._finished = False
 
     def __enter__(self):
         self._output = AtomicHDF5(self.path)
         self._file = self._output.__enter__()
+        self._pool = ThreadPoolExecutor(max_workers=self._threads)
         self._datasets = {}
         for name, dtype, wanted in (("image", np.uint8, True),
                                     ("solid_fraction", np.float32, self._partial_volume)):
@@ -246,14 +254,15 @@ class ImageWriter:
             if self._view:
                 view = checked_dataset(self._file, view_name(name), shape=view_shape(self.shape),
                                        dtype=dtype, chunks=self.chunks[::-1], **self._filter)
-            self._datasets[name] = (stored, view)
+            self._datasets[name] = (DirectChunkWriter(stored, self._pool),
+                                    view and DirectChunkWriter(view, self._pool))
         return self
 
     def _store(self, name, lo, block) -> None:
         stored, view = self._datasets[name]
-        stored[_slices(lo, block.shape)] = block
-        if view is not None:
-            view[view_selection(lo, block.shape)] = as_view(block)
+        stored.write(lo, block)
+        if view:
+            view.write(tuple(lo)[::-1], block, reversed_axes=True)
         self._output.check()
 
     def write_labels(self, lo, block) -> None:
@@ -278,16 +287,13 @@ class ImageWriter:
         self._finished = True
 
     def __exit__(self, exc_type, exc, tb):
+        self._pool.shutdown()
         if exc_type is None and not self._finished:
             exc = RuntimeError(f"{self.path}: ImageWriter closed before finish(); the file "
                                "was discarded")
             self._output.__exit__(RuntimeError, exc, None)
             raise exc
         return self._output.__exit__(exc_type, exc, tb)
-
-
-def _slices(lo, shape):
-    return tuple(slice(int(a), int(a) + int(n)) for a, n in zip(lo, shape))
 
 
 def xdmf_path(image_path) -> Path:

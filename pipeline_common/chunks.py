@@ -1,0 +1,249 @@
+"""Writing whole chunks of a filtered HDF5 dataset, compressed in parallel threads.
+
+HDF5 runs a dataset's filters (compression, checksum) chunk by chunk, in the thread that
+calls it, one call at a time. :class:`DirectChunkWriter` runs the same filter pipeline
+itself, on many chunks at once in a thread pool, and hands each finished chunk to HDF5
+with ``write_direct_chunk``: the file is the same standard filtered dataset (every reader,
+plain h5py for the built-in filters, reads it), byte for byte the chunks HDF5 would store.
+
+Each filter of the pipeline is run by the code HDF5 itself would use, with the dataset's
+own parameters, and outside the GIL:
+
+* ``deflate`` (gzip): ``zlib.compress`` at the dataset's level (the same zlib call HDF5
+  makes, ``compress2``);
+* ``shuffle``: the byte transposition, with numpy;
+* ``fletcher32``: :func:`pipeline_common._kernels_chunks.fletcher32`, HDF5's algorithm;
+* LZ4 and Zstd of ``hdf5plugin``: the plugin's own filter function, called through ctypes.
+
+A dataset with any other filter (Blosc keeps global state, so its filter may not run in
+two threads at once), with a fill value other than zero, or a block that does not cover
+whole chunks, is written through h5py as usual: the result is the same, only serial.
+"""
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+import zlib
+from concurrent.futures import ThreadPoolExecutor
+
+import h5py
+import hdf5plugin
+import numpy as np
+
+from ._kernels_chunks import copy_reversed, fletcher32
+
+#: HDF5 filter ids.
+_DEFLATE, _SHUFFLE, _FLETCHER32 = 1, 2, 3
+#: Plugin filters run through ctypes: id -> library name in ``hdf5plugin.PLUGIN_PATH``.
+_PLUGINS = {32004: "libh5lz4", 32015: "libh5zstd"}
+#: ``H5Z_FLAG_OPTIONAL``: HDF5 skips such a filter where it fails (and marks the chunk).
+_OPTIONAL = 0x0001
+
+_FILTER_FUNCTION = ctypes.CFUNCTYPE(
+    ctypes.c_size_t, ctypes.c_uint, ctypes.c_size_t, ctypes.POINTER(ctypes.c_uint),
+    ctypes.c_size_t, ctypes.POINTER(ctypes.c_size_t), ctypes.POINTER(ctypes.c_void_p))
+
+
+class _FilterClass(ctypes.Structure):
+    """HDF5's ``H5Z_class2_t``, the description of a filter a plugin returns."""
+
+    _fields_ = [("version", ctypes.c_int), ("id", ctypes.c_int),
+                ("encoder_present", ctypes.c_uint), ("decoder_present", ctypes.c_uint),
+                ("name", ctypes.c_char_p), ("can_apply", ctypes.c_void_p),
+                ("set_local", ctypes.c_void_p), ("filter", ctypes.c_void_p)]
+
+
+_LIBC = ctypes.CDLL(None)
+_LIBC.malloc.restype = ctypes.c_void_p
+_LIBC.malloc.argtypes = [ctypes.c_size_t]
+_LIBC.free.argtypes = [ctypes.c_void_p]
+_plugin_functions: dict[int, object] = {}
+
+
+def _plugin_function(filter_id: int):
+    """The filter function of a ``hdf5plugin`` filter (None if its library is missing)."""
+    if filter_id not in _plugin_functions:
+        found = glob.glob(os.path.join(hdf5plugin.PLUGIN_PATH, _PLUGINS[filter_id] + ".*"))
+        function = None
+        if found:
+            library = ctypes.CDLL(found[0])  # the library hdf5plugin registered
+            library.H5PLget_plugin_info.restype = ctypes.c_void_p
+            described = _FilterClass.from_address(library.H5PLget_plugin_info())
+            if described.id == filter_id and described.filter:
+                function = _FILTER_FUNCTION(described.filter)
+        _plugin_functions[filter_id] = function
+    return _plugin_functions[filter_id]
+
+
+class _PluginStep:
+    """One plugin filter: its function, flags and parameters, called on a malloc'd buffer."""
+
+    def __init__(self, function, flags, values):
+        self.function = function
+        self.flags = flags
+        self.count = len(values)
+        self.values = (ctypes.c_uint * max(len(values), 1))(*values)
+
+    def __call__(self, data: bytes):
+        """Filtered ``data``, or None where the filter failed."""
+        source = np.frombuffer(data, np.uint8)
+        size = source.size
+        buffer = ctypes.c_void_p(_LIBC.malloc(max(size, 1)))
+        if not buffer.value:
+            raise MemoryError("no memory for a chunk to compress")
+        ctypes.memmove(buffer, source.ctypes.data, size)
+        capacity = ctypes.c_size_t(size)
+        done = self.function(self.flags, self.count, self.values, size, ctypes.byref(capacity),
+                             ctypes.byref(buffer))
+        try:
+            return ctypes.string_at(buffer, done) if done else None
+        finally:
+            _LIBC.free(buffer)  # the plugin freed the input and allocated this one
+
+
+class ChunkEncoder:
+    """The filter pipeline of one dataset, applied to one chunk at a time (thread-safe).
+
+    Use :meth:`of` to build it; it is None for a dataset this module cannot encode.
+    """
+
+    def __init__(self, steps, chunk_shape, dtype):
+        self._steps = steps
+        self.chunk_shape = chunk_shape
+        self.dtype = dtype
+
+    @classmethod
+    def of(cls, dataset: h5py.Dataset):
+        """The encoder of ``dataset``'s filters, or None where they are not all supported
+        (or the dataset is not chunked, or its fill value is not zero)."""
+        if dataset.chunks is None or np.any(np.asarray(dataset.fillvalue) != 0):
+            return None
+        plist = dataset.id.get_create_plist()
+        steps = []
+        for index in range(plist.get_nfilters()):
+            filter_id, flags, values, _ = plist.get_filter(index)
+            if filter_id == _DEFLATE:
+                steps.append((index, flags, _deflate_step(int(values[0]))))
+            elif filter_id == _SHUFFLE:
+                steps.append((index, flags, _shuffle_step(int(values[0]))))
+            elif filter_id == _FLETCHER32:
+                steps.append((index, flags, _checksummed))
+            elif filter_id in _PLUGINS and _plugin_function(filter_id) is not None:
+                steps.append((index, flags, _PluginStep(_plugin_function(filter_id), flags,
+                                                        values)))
+            else:
+                return None
+        return cls(steps, tuple(dataset.chunks), dataset.dtype)
+
+    def encode(self, chunk: np.ndarray):
+        """Stored bytes and filter mask of one full, C-contiguous chunk.
+
+        Returns
+        -------
+        data : bytes or None
+            None where a filter HDF5 may not skip failed (the caller lets HDF5 write it).
+        filter_mask : int
+            Bit ``n`` set: filter ``n`` failed and was skipped, as HDF5 does for optional
+            filters.
+        """
+        data = chunk.reshape(-1).view(np.uint8)
+        mask = 0
+        for index, flags, step in self._steps:
+            result = step(data)
+            if result is None:
+                if not flags & _OPTIONAL:
+                    return None, 0
+                mask |= 1 << index
+                continue
+            data = result
+        return bytes(data), mask
+
+
+def _deflate_step(level: int):
+    def deflate(data):
+        packed = zlib.compress(data, level)
+        return packed if len(packed) <= len(data) else None  # HDF5's buffer is the input size
+    return deflate
+
+
+def _shuffle_step(itemsize: int):
+    def shuffle(data):
+        raw = np.frombuffer(data, np.uint8)
+        if itemsize <= 1 or raw.size < 2 * itemsize:
+            return data
+        whole = raw.size // itemsize * itemsize
+        return np.concatenate([raw[:whole].reshape(-1, itemsize).T.ravel(), raw[whole:]])
+    return shuffle
+
+
+def _checksummed(data):
+    value = fletcher32(np.frombuffer(data, np.uint8))
+    return bytes(data) + int(value).to_bytes(4, "little")
+
+
+class DirectChunkWriter:
+    """Writes blocks of whole chunks into ``dataset``, the chunks encoded in ``pool``.
+
+    Parameters
+    ----------
+    dataset : h5py.Dataset
+        A chunked dataset; written through h5py as usual when :meth:`ChunkEncoder.of`
+        cannot encode it.
+    pool : concurrent.futures.Executor
+        Threads that encode chunks (HDF5 itself is called from the calling thread only).
+    """
+
+    def __init__(self, dataset: h5py.Dataset, pool: ThreadPoolExecutor):
+        self.dataset = dataset
+        self.encoder = ChunkEncoder.of(dataset)
+        self._pool = pool
+
+    def write(self, lo, block: np.ndarray, *, reversed_axes: bool = False) -> None:
+        """Store ``block`` at index ``lo`` (``reversed_axes``: the values are ``block.T``,
+        given in the order of the reversed axes, as the x-fastest view of an image is)."""
+        shape = block.shape[::-1] if reversed_axes else block.shape
+        lo = tuple(int(a) for a in lo)
+        if not self._covers_whole_chunks(lo, shape):
+            self.dataset[_slices(lo, shape)] = block.T if reversed_axes else block
+            return
+        chunk = self.encoder.chunk_shape
+        corners = [(a, b, c) for a in range(lo[0], lo[0] + shape[0], chunk[0])
+                   for b in range(lo[1], lo[1] + shape[1], chunk[1])
+                   for c in range(lo[2], lo[2] + shape[2], chunk[2])]
+        pending = [self._pool.submit(self._encode, corner, lo, block, reversed_axes)
+                   for corner in corners]
+        for corner, future in zip(corners, pending):
+            data, mask, values = future.result()
+            if data is None:
+                self.dataset[_slices(corner, values.shape)] = values
+            else:
+                self.dataset.id.write_direct_chunk(corner, data, mask)
+
+    def _covers_whole_chunks(self, lo, shape) -> bool:
+        if self.encoder is None:
+            return False
+        return all(a % c == 0 and ((a + n) % c == 0 or a + n == total)
+                   for a, n, c, total in zip(lo, shape, self.encoder.chunk_shape,
+                                             self.dataset.shape))
+
+    def _encode(self, corner, lo, block, reversed_axes):
+        """The encoded chunk at ``corner`` (and its values, for a chunk HDF5 must write)."""
+        extent = tuple(min(c, total - a) for a, c, total in
+                       zip(corner, self.encoder.chunk_shape, self.dataset.shape))
+        offset = tuple(a - b for a, b in zip(corner, lo))
+        full = extent == self.encoder.chunk_shape
+        buffer = (np.empty if full else np.zeros)(self.encoder.chunk_shape, self.encoder.dtype)
+        if reversed_axes:
+            source = block[tuple(slice(o, o + n) for o, n in zip(offset[::-1], extent[::-1]))]
+            copy_reversed(source, buffer)
+            values = source.T
+        else:
+            values = block[tuple(slice(o, o + n) for o, n in zip(offset, extent))]
+            buffer[tuple(slice(0, n) for n in extent)] = values
+        data, mask = self.encoder.encode(buffer)
+        return data, mask, values
+
+
+def _slices(lo, shape):
+    return tuple(slice(int(a), int(a) + int(n)) for a, n in zip(lo, shape))
