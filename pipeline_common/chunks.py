@@ -31,7 +31,7 @@ import h5py
 import hdf5plugin
 import numpy as np
 
-from ._kernels_chunks import copy_reversed, fletcher32
+from ._kernels_chunks import copy_reversed, copy_reversed_bytes, fletcher32
 
 #: HDF5 filter ids.
 _DEFLATE, _SHUFFLE, _FLETCHER32 = 1, 2, 3
@@ -236,7 +236,11 @@ class DirectChunkWriter:
         buffer = (np.empty if full else np.zeros)(self.encoder.chunk_shape, self.encoder.dtype)
         if reversed_axes:
             source = block[tuple(slice(o, o + n) for o, n in zip(offset[::-1], extent[::-1]))]
-            copy_reversed(source, buffer)
+            if (full and buffer.dtype == np.uint8 and source.strides[2] == 1
+                    and extent[0] % 8 == 0 and extent[2] % 8 == 0):
+                copy_reversed_bytes(source, buffer)
+            else:
+                copy_reversed(source, buffer)
             values = source.T
         else:
             values = block[tuple(slice(o, o + n) for o, n in zip(offset, extent))]

@@ -47,7 +47,7 @@ class Rasterizer:
         """Total number of (block, sphere image) pairs: the work of the binning."""
         return int(self._items.size)
 
-    def labels(self, lo, hi, out=None):
+    def labels(self, lo, hi, out=None, count=True):
         """Labels of the voxel index box ``[lo, hi)``.
 
         Parameters
@@ -56,11 +56,13 @@ class Rasterizer:
             Index box, inside the grid.
         out : ndarray of uint8, optional
             Where to write (shape ``hi - lo``, C-contiguous); allocated if omitted.
+        count : bool
+            Count the solid voxels (one more pass over the box); if False, ``solid`` is None.
 
         Returns
         -------
         labels : ndarray of uint8
-        solid : int
+        solid : int or None
             Number of solid voxels in the box.
         """
         lo = np.asarray(lo, np.int64)
@@ -79,7 +81,7 @@ class Rasterizer:
         _kernels.rasterize_box(out, lo, block_ids, self.block_size, self._nblocks, self._shape,
                                self._start, self._items, img.cx, img.cy, img.cz, img.radius,
                                img.label, self._origin, self.grid.voxel_size)
-        return out, int(np.count_nonzero(out))
+        return out, int(np.count_nonzero(out)) if count else None
 
 
 def prepare(center, radius, box, voxel_size, *, types=None, periodic=True, region=None,
@@ -148,7 +150,7 @@ def voxelize(center, radius, box, voxel_size, *, types=None, periodic=True, regi
                          held_advice="write it blockwise instead (voxelize.voxelize_to_file "
                          "or python -m voxelize), or choose a larger voxel size or a "
                          "smaller region")
-    labels, _ = rasterizer.labels((0, 0, 0), rasterizer.grid.shape)
+    labels, _ = rasterizer.labels((0, 0, 0), rasterizer.grid.shape, count=False)
     return labels
 
 
