@@ -17,7 +17,9 @@ own parameters, and outside the GIL:
 
 A dataset with any other filter (Blosc keeps global state, so its filter may not run in
 two threads at once), with a fill value other than zero, or a block that does not cover
-whole chunks, is written through h5py as usual: the result is the same, only serial.
+whole chunks, is written through h5py as usual: the result is the same, only serial. So
+is a chunk whose filters give no certain result (a filter failed, or deflate would grow
+it, which HDF5 versions store differently).
 """
 from __future__ import annotations
 
@@ -37,8 +39,6 @@ from ._kernels_chunks import copy_reversed, copy_reversed_bytes, fletcher32
 _DEFLATE, _SHUFFLE, _FLETCHER32 = 1, 2, 3
 #: Plugin filters run through ctypes: id -> library name in ``hdf5plugin.PLUGIN_PATH``.
 _PLUGINS = {32004: "libh5lz4", 32015: "libh5zstd"}
-#: ``H5Z_FLAG_OPTIONAL``: HDF5 skips such a filter where it fails (and marks the chunk).
-_OPTIONAL = 0x0001
 
 _FILTER_FUNCTION = ctypes.CFUNCTYPE(
     ctypes.c_size_t, ctypes.c_uint, ctypes.c_size_t, ctypes.POINTER(ctypes.c_uint),
@@ -124,46 +124,33 @@ class ChunkEncoder:
         for index in range(plist.get_nfilters()):
             filter_id, flags, values, _ = plist.get_filter(index)
             if filter_id == _DEFLATE:
-                steps.append((index, flags, _deflate_step(int(values[0]))))
+                steps.append(_deflate_step(int(values[0])))
             elif filter_id == _SHUFFLE:
-                steps.append((index, flags, _shuffle_step(int(values[0]))))
+                steps.append(_shuffle_step(int(values[0])))
             elif filter_id == _FLETCHER32:
-                steps.append((index, flags, _checksummed))
+                steps.append(_checksummed)
             elif filter_id in _PLUGINS and _plugin_function(filter_id) is not None:
-                steps.append((index, flags, _PluginStep(_plugin_function(filter_id), flags,
-                                                        values)))
+                steps.append(_PluginStep(_plugin_function(filter_id), flags, values))
             else:
                 return None
         return cls(steps, tuple(dataset.chunks), dataset.dtype)
 
     def encode(self, chunk: np.ndarray):
-        """Stored bytes and filter mask of one full, C-contiguous chunk.
-
-        Returns
-        -------
-        data : bytes or None
-            None where a filter HDF5 may not skip failed (the caller lets HDF5 write it).
-        filter_mask : int
-            Bit ``n`` set: filter ``n`` failed and was skipped, as HDF5 does for optional
-            filters.
-        """
+        """Stored bytes of one full, C-contiguous chunk, or None where a filter did not
+        give a result for certain (a failed filter; deflate output larger than the chunk,
+        which HDF5 versions treat differently): the caller then lets HDF5 write it."""
         data = chunk.reshape(-1).view(np.uint8)
-        mask = 0
-        for index, flags, step in self._steps:
-            result = step(data)
-            if result is None:
-                if not flags & _OPTIONAL:
-                    return None, 0
-                mask |= 1 << index
-                continue
-            data = result
-        return bytes(data), mask
+        for step in self._steps:
+            data = step(data)
+            if data is None:
+                return None
+        return bytes(data)
 
 
 def _deflate_step(level: int):
     def deflate(data):
         packed = zlib.compress(data, level)
-        return packed if len(packed) <= len(data) else None  # HDF5's buffer is the input size
+        return packed if len(packed) <= len(data) else None
     return deflate
 
 
@@ -214,11 +201,11 @@ class DirectChunkWriter:
         pending = [self._pool.submit(self._encode, corner, lo, block, reversed_axes)
                    for corner in corners]
         for corner, future in zip(corners, pending):
-            data, mask, values = future.result()
+            data, values = future.result()
             if data is None:
                 self.dataset[_slices(corner, values.shape)] = values
             else:
-                self.dataset.id.write_direct_chunk(corner, data, mask)
+                self.dataset.id.write_direct_chunk(corner, data, 0)
 
     def _covers_whole_chunks(self, lo, shape) -> bool:
         if self.encoder is None:
@@ -245,8 +232,7 @@ class DirectChunkWriter:
         else:
             values = block[tuple(slice(o, o + n) for o, n in zip(offset, extent))]
             buffer[tuple(slice(0, n) for n in extent)] = values
-        data, mask = self.encoder.encode(buffer)
-        return data, mask, values
+        return self.encoder.encode(buffer), values
 
 
 def _slices(lo, shape):
