@@ -13,6 +13,8 @@ from packing.io import Packing, write
 from pipeline_common import file_sha256
 from voxelize import partial_volume, read_image, voxelize, voxelize_to_file
 from voxelize.blockwise import plan_batches
+from voxelize.core import prepare
+from voxelize.io import COMPRESSIONS
 from voxelize.cli import main
 
 
@@ -54,6 +56,34 @@ def test_blockwise_equals_in_memory(tmp_path, region):
                                       f["solid_fraction"][()].transpose(2, 1, 0))
     assert abs(image.attrs["solid_fraction_continuum"] - summary.solid_fraction_voxels) < 0.01
     assert image.attrs["solid_fraction_continuum_error"] > 0
+
+
+@pytest.mark.parametrize("compression_name", sorted(COMPRESSIONS))
+def test_every_filter_writes_the_in_memory_image(tmp_path, compression_name):
+    """Chunks compressed in threads and stored directly (or by HDF5, for Blosc) read back
+    as the in-memory image, its partial volume and their x-fastest views; the image is 80³,
+    so the chunks of 64 leave edge chunks, and small batches split y and z as well."""
+    center, radius, types, box = _spheres(n=40)
+    h = 0.3
+    expected = voxelize(center, radius, box, h, types=types)
+    fraction = partial_volume(center, radius, box, h, subsamples=2)
+    batch_bytes = 64 * 64 * 80 * 20  # 26 bytes per voxel: batches of 64³ and edge ones
+    assert len({lo[1] for lo, _ in plan_batches(expected.shape, 26, batch_bytes)}) == 2
+    voxelize_to_file(tmp_path / "i.h5", center, radius, box, h, types=types,
+                     partial_volume=True, subsamples=2, batch_bytes=batch_bytes,
+                     compression_name=compression_name, show_progress=False)
+    with h5py.File(tmp_path / "i.h5") as f:
+        np.testing.assert_array_equal(f["image"][()], expected)
+        np.testing.assert_array_equal(f["solid_fraction"][()], fraction)
+        np.testing.assert_array_equal(f["xdmf/image"][()], expected.transpose(2, 1, 0))
+        np.testing.assert_array_equal(f["xdmf/solid_fraction"][()], fraction.transpose(2, 1, 0))
+
+
+def test_rasterizer_refuses_a_strided_output():
+    center, radius, types, box = _spheres()
+    rasterizer = prepare(center, radius, box, 1.0)
+    with pytest.raises(ValueError, match="C-contiguous"):
+        rasterizer.labels((0, 0, 0), (4, 4, 4), out=np.zeros((4, 4, 8), np.uint8)[:, :, ::2])
 
 
 def test_batches_cover_the_image_once():
