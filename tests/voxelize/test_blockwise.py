@@ -13,9 +13,9 @@ from packing.io import Packing, write
 from pipeline_common import file_sha256
 from voxelize import partial_volume, read_image, voxelize, voxelize_to_file
 from voxelize.blockwise import plan_batches
+from voxelize.cli import main
 from voxelize.core import prepare
 from voxelize.io import COMPRESSIONS
-from voxelize.cli import main
 
 
 def _spheres(seed=2, n=60, box=24.0):
