@@ -12,94 +12,26 @@ own parameters, and outside the GIL:
 * ``deflate`` (gzip): ``zlib.compress`` at the dataset's level (the same zlib call HDF5
   makes, ``compress2``);
 * ``shuffle``: the byte transposition, with numpy;
-* ``fletcher32``: :func:`pipeline_common._kernels_chunks.fletcher32`, HDF5's algorithm;
-* LZ4 and Zstd of ``hdf5plugin``: the plugin's own filter function, called through ctypes.
+* ``fletcher32``: :func:`pipeline_common._kernels_chunks.fletcher32`, HDF5's algorithm.
 
-A dataset with any other filter (Blosc keeps global state, so its filter may not run in
-two threads at once), with a fill value other than zero, or a block that does not cover
+A dataset with any other filter (the ``hdf5plugin`` filters LZ4, Zstd and Blosc run inside
+HDF5, one chunk at a time), with a fill value other than zero, or a block that does not cover
 whole chunks, is written through h5py as usual: the result is the same, only serial. So
 is a chunk whose filters give no certain result (a filter failed, or deflate would grow
 it, which HDF5 versions store differently).
 """
 from __future__ import annotations
 
-import ctypes
-import glob
-import os
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 
 import h5py
-import hdf5plugin
 import numpy as np
 
 from ._kernels_chunks import copy_reversed, copy_reversed_bytes, fletcher32
 
 #: HDF5 filter ids.
 _DEFLATE, _SHUFFLE, _FLETCHER32 = 1, 2, 3
-#: Plugin filters run through ctypes: id -> library name in ``hdf5plugin.PLUGIN_PATH``.
-_PLUGINS = {32004: "libh5lz4", 32015: "libh5zstd"}
-
-_FILTER_FUNCTION = ctypes.CFUNCTYPE(
-    ctypes.c_size_t, ctypes.c_uint, ctypes.c_size_t, ctypes.POINTER(ctypes.c_uint),
-    ctypes.c_size_t, ctypes.POINTER(ctypes.c_size_t), ctypes.POINTER(ctypes.c_void_p))
-
-
-class _FilterClass(ctypes.Structure):
-    """HDF5's ``H5Z_class2_t``, the description of a filter a plugin returns."""
-
-    _fields_ = [("version", ctypes.c_int), ("id", ctypes.c_int),
-                ("encoder_present", ctypes.c_uint), ("decoder_present", ctypes.c_uint),
-                ("name", ctypes.c_char_p), ("can_apply", ctypes.c_void_p),
-                ("set_local", ctypes.c_void_p), ("filter", ctypes.c_void_p)]
-
-
-_LIBC = ctypes.CDLL(None)
-_LIBC.malloc.restype = ctypes.c_void_p
-_LIBC.malloc.argtypes = [ctypes.c_size_t]
-_LIBC.free.argtypes = [ctypes.c_void_p]
-_plugin_functions: dict[int, object] = {}
-
-
-def _plugin_function(filter_id: int):
-    """The filter function of a ``hdf5plugin`` filter (None if its library is missing)."""
-    if filter_id not in _plugin_functions:
-        found = glob.glob(os.path.join(hdf5plugin.PLUGIN_PATH, _PLUGINS[filter_id] + ".*"))
-        function = None
-        if found:
-            library = ctypes.CDLL(found[0])  # the library hdf5plugin registered
-            library.H5PLget_plugin_info.restype = ctypes.c_void_p
-            described = _FilterClass.from_address(library.H5PLget_plugin_info())
-            if described.id == filter_id and described.filter:
-                function = _FILTER_FUNCTION(described.filter)
-        _plugin_functions[filter_id] = function
-    return _plugin_functions[filter_id]
-
-
-class _PluginStep:
-    """One plugin filter: its function, flags and parameters, called on a malloc'd buffer."""
-
-    def __init__(self, function, flags, values):
-        self.function = function
-        self.flags = flags
-        self.count = len(values)
-        self.values = (ctypes.c_uint * max(len(values), 1))(*values)
-
-    def __call__(self, data: bytes):
-        """Filtered ``data``, or None where the filter failed."""
-        source = np.frombuffer(data, np.uint8)
-        size = source.size
-        buffer = ctypes.c_void_p(_LIBC.malloc(max(size, 1)))
-        if not buffer.value:
-            raise MemoryError("no memory for a chunk to compress")
-        ctypes.memmove(buffer, source.ctypes.data, size)
-        capacity = ctypes.c_size_t(size)
-        done = self.function(self.flags, self.count, self.values, size, ctypes.byref(capacity),
-                             ctypes.byref(buffer))
-        try:
-            return ctypes.string_at(buffer, done) if done else None
-        finally:
-            _LIBC.free(buffer)  # the plugin freed the input and allocated this one
 
 
 class ChunkEncoder:
@@ -122,15 +54,13 @@ class ChunkEncoder:
         plist = dataset.id.get_create_plist()
         steps = []
         for index in range(plist.get_nfilters()):
-            filter_id, flags, values, _ = plist.get_filter(index)
+            filter_id, _, values, _ = plist.get_filter(index)
             if filter_id == _DEFLATE:
                 steps.append(_deflate_step(int(values[0])))
             elif filter_id == _SHUFFLE:
                 steps.append(_shuffle_step(int(values[0])))
             elif filter_id == _FLETCHER32:
                 steps.append(_checksummed)
-            elif filter_id in _PLUGINS and _plugin_function(filter_id) is not None:
-                steps.append(_PluginStep(_plugin_function(filter_id), flags, values))
             else:
                 return None
         return cls(steps, tuple(dataset.chunks), dataset.dtype)

@@ -62,8 +62,8 @@ def test_direct_chunks_equal_hdf5s_own(tmp_path, pool, filter_name, dtype):
         view_writer = DirectChunkWriter(view, pool)
         for k in range(0, SHAPE[2], CHUNKS[0]):
             view_writer.write((k, 0, 0), values[:, :, k:k + CHUNKS[0]], reversed_axes=True)
-        # Blosc keeps global state: its datasets are left to HDF5 (same result, serial)
-        assert (writer.encoder is None) == filter_name.startswith("blosc")
+        # the hdf5plugin filters run inside HDF5 (same result, serial)
+        assert (writer.encoder is None) == (filter_name not in ("none", "gzip", "shuffle-gzip"))
         for dataset in (whole, slabs):
             np.testing.assert_array_equal(dataset[()], values)
             assert _stored_chunks(dataset) == _stored_chunks(plain)
