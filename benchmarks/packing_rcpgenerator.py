@@ -10,7 +10,10 @@ packing:
   small enough (``--check-max-n``);
 - RCPGenerator (K. Desmond; the maintained ``rcpgenerator`` Python package with its C++
   core), jamming the same relative diameters (its ``custom`` distribution) in a periodic
-  cube; its hard-sphere solid fraction and the largest overlap left;
+  cube; its hard-sphere solid fraction, its union solid fraction, the largest overlap left
+  and whether its box is wide enough for the minimum image (more than the two largest
+  diameters' mean twice; where it is not, the overlaps with the further images are counted
+  too);
 - the Farr–Groot estimate of the same radii (:func:`packing.rcp_estimate.farr_groot_rcp`).
 
 RCPGenerator is built outside the project: ``--peer`` is a git repository (a local path or
@@ -23,9 +26,15 @@ Usage::
 
     NUMBA_NUM_THREADS=1 python benchmarks/packing_rcpgenerator.py \\
         --peer https://github.com/KD-physics/RCPGenerator.git [--laws mono uniform] [--n 1000]
+
+The two-decade power law needs a box wider than four times the largest radius at the final
+density (minimum image), hence many spheres (``--n 40000``); ``--progress`` then shows how far
+our run gets, ``--no-peer`` / ``--no-ours`` run one side (the radii are the same: the packer
+draws them first from ``default_rng(seed)``).
 """
 import argparse
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -92,7 +101,7 @@ def build_peer(source: str, build_dir: Path) -> Path:
 
 
 def run_peer(python: Path, radii, seed: int, threads: int) -> dict:
-    """Jam the relative diameters 2 r with RCPGenerator; its fraction and overlaps."""
+    """Jam the relative diameters 2 r with RCPGenerator; its fractions and overlaps."""
     with tempfile.TemporaryDirectory() as tmp:
         d_file, out = Path(tmp) / "diameters.txt", Path(tmp) / "packing.npz"
         np.savetxt(d_file, 2 * np.asarray(radii))
@@ -102,9 +111,16 @@ def run_peer(python: Path, radii, seed: int, threads: int) -> dict:
     x, d, box = got["positions"], got["diameters"], got["box"]
     phi = float(np.pi / 6 * np.sum(d ** 3) / np.prod(box))
     overlap = largest_relative_overlap(x, d / 2, box)
-    return {"solid_fraction": phi, "reported_phi": float(got["phi"]), "steps": int(got["steps"]),
-            "seconds": round(float(got["seconds"]), 1), "max_overlap": overlap,
-            "size_ratio": float(d.max() / d.min())}
+    union = continuum_solid_fraction(np.mod(x, box), d / 2, box, periodic=True)
+    two_largest = np.sort(d)[-2:].sum()
+    out = {"solid_fraction": phi, "union_solid_fraction": union.value,
+           "union_error": union.error, "reported_phi": float(got["phi"]),
+           "steps": int(got["steps"]), "seconds": round(float(got["seconds"]), 1),
+           "max_overlap": overlap, "size_ratio": float(d.max() / d.min()),
+           "box_over_two_largest_diameters": float(np.min(box) / two_largest)}
+    if np.min(box) <= two_largest:
+        out["max_overlap_all_images"] = largest_overlap_all_images(x, d / 2, box)
+    return out
 
 
 def largest_relative_overlap(x, r, box):
@@ -121,28 +137,48 @@ def largest_relative_overlap(x, r, box):
     return float(max(0.0, np.max(depth / (2 * np.minimum(r[i], r[j])))))
 
 
-def our_config(radius, n, seed, sigma_max, max_steps):
-    """n spheres of the law at solid fraction 0.2 in a periodic cube, compacted to the
-    densest converged packing."""
+def largest_overlap_all_images(x, r, box):
+    """The largest relative overlap counting every periodic image, not only the nearest:
+    pairs whose contact distance r_i + r_j reaches half the box edge, against the 27 shifts
+    of the box (a sphere against its own images too)."""
+    x = np.mod(x, box)
+    big = np.flatnonzero(r + r.max() >= np.min(box) / 2)
+    shifts = np.array(np.meshgrid(*[[-1, 0, 1]] * 3, indexing="ij")).reshape(3, -1).T * box
+    worst = 0.0
+    for i in big:
+        dx = x[i] - x[big][:, None, :] + shifts[None, :, :]
+        dist = np.linalg.norm(dx, axis=2)
+        dist[big == i, 13] = np.inf                      # the sphere itself, unshifted
+        depth = r[i] + r[big][:, None] - dist
+        worst = max(worst, float(np.max(depth / (2 * np.minimum(r[i], r[big])[:, None]))))
+    return max(0.0, worst)
+
+
+def our_config(radius, n, seed, sigma_max, max_steps, start_fraction=0.2, increment=0.04):
+    """n spheres of the law at solid fraction ``start_fraction`` in a periodic cube,
+    compacted to the densest converged packing."""
     law = law_from_mapping("radius", radius)
-    side = float((n * law.mean_volume() / 0.2) ** (1 / 3))
+    side = float((n * law.mean_volume() / start_fraction) ** (1 / 3))
     return {"box": [side] * 3, "seed": seed,
             "types": {"s": {"count": n, "radius": radius, "sigma_max": sigma_max}},
             "engine": {"max_steps": max_steps, "stagnation_window": 1500},
             "protocol": [{"name": "densest", "compaction": {
-                "target_solid_fraction": "max", "rate": 1e-3, "increment": 0.04,
+                "target_solid_fraction": "max", "rate": 1e-3, "increment": increment,
                 "refinements": 3}}]}
 
 
-def run_ours(radius, n, seed, sigma_max, max_steps, check_max_n):
+def run_ours(radius, n, seed, sigma_max, max_steps, check_max_n, start_fraction=0.2,
+             increment=0.04, progress=False):
     t0 = time.perf_counter()
-    p = packing.run(our_config(radius, n, seed, sigma_max, max_steps))
+    p = packing.run(our_config(radius, n, seed, sigma_max, max_steps, start_fraction, increment),
+                    progress_stream=sys.stderr if progress else None, log_interval=60.0)
     seconds = time.perf_counter() - t0
     stage = p.config["run"]["stages"][-1]
     union = continuum_solid_fraction(p.center, p.radius, p.box, periodic=True)
     densest = stage.get("densest") or {}
     out = {"n": p.n, "steps": p.steps, "termination": stage["termination"],
            "converged": bool(p.converged), "densest_step": densest.get("step"),
+           "densest_failed": densest.get("failed"), "diagnosis": stage.get("diagnosis"),
            "solid_fraction": float(engine.solid_fraction(p.radius, p.box)),
            "union_solid_fraction": union.value, "union_error": union.error,
            "seconds": round(seconds, 1), "size_ratio": float(p.radius.max() / p.radius.min())}
@@ -167,8 +203,15 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--sigma-max", type=float, default=0.02)
     ap.add_argument("--max-steps", type=int, default=40000)
+    ap.add_argument("--start-solid-fraction", type=float, default=0.2,
+                    help="our random start's nominal solid fraction")
+    ap.add_argument("--increment", type=float, default=0.04,
+                    help="our compaction step between converged states (relative)")
+    ap.add_argument("--progress", action="store_true",
+                    help="our progress lines and converged states on stderr")
     ap.add_argument("--no-ours", action="store_true",
                     help="only the peer and Farr–Groot, on radii sampled from the law")
+    ap.add_argument("--no-peer", action="store_true", help="only ours and Farr–Groot")
     ap.add_argument("--check-max-n", type=int, default=1000,
                     help="brute-force convergence check up to this many spheres")
     ap.add_argument("--threads", type=int, default=1, help="RCPGenerator's OpenMP threads")
@@ -176,7 +219,9 @@ def main():
     counts = args.n * len(args.laws) if len(args.n) == 1 else args.n
     if len(counts) != len(args.laws):
         raise SystemExit(f"--n: give one value or one per law ({len(args.laws)})")
-    python = build_peer(args.peer, args.build_dir.resolve())
+    if args.progress:
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    python = None if args.no_peer else build_peer(args.peer, args.build_dir.resolve())
     rows = []
     for name, n in zip(args.laws, counts):
         radius = LAWS[name]
@@ -185,11 +230,13 @@ def main():
             radii = law_from_mapping("radius", radius).sample(np.random.default_rng(args.seed), n)
         else:
             row["ours"], radii = run_ours(radius, n, args.seed, args.sigma_max, args.max_steps,
-                                          args.check_max_n)
+                                          args.check_max_n, args.start_solid_fraction,
+                                          args.increment, args.progress)
         row["n"] = len(radii)
         row["farr_groot"] = farr_groot_rcp(radii)
         row["farr_groot_law"] = farr_groot_rcp(law_from_mapping("radius", radius))
-        row["rcpgenerator"] = run_peer(python, radii, args.seed, args.threads)
+        if python is not None:
+            row["rcpgenerator"] = run_peer(python, radii, args.seed, args.threads)
         rows.append(row)
         print(json.dumps(row), flush=True)
     print(json.dumps({"benchmark": "packing_rcpgenerator", "peer": args.peer,
