@@ -100,7 +100,7 @@ def build_peer(source: str, build_dir: Path) -> Path:
     return python
 
 
-def run_peer(python: Path, radii, seed: int, threads: int) -> dict:
+def run_peer(python: Path, radii, seed: int, threads: int, keep: Path | None = None) -> dict:
     """Jam the relative diameters 2 r with RCPGenerator; its fractions and overlaps."""
     with tempfile.TemporaryDirectory() as tmp:
         d_file, out = Path(tmp) / "diameters.txt", Path(tmp) / "packing.npz"
@@ -108,6 +108,9 @@ def run_peer(python: Path, radii, seed: int, threads: int) -> dict:
         subprocess.run([python, "-c", PEER_DRIVER, d_file, out, str(seed), str(threads)],
                        check=True, env={**os.environ, "OMP_NUM_THREADS": str(threads)})
         got = dict(np.load(out))
+        if keep is not None:
+            keep.mkdir(parents=True, exist_ok=True)
+            np.savez(keep / f"rcpgenerator_n{len(radii)}_seed{seed}.npz", **got)
     x, d, box = got["positions"], got["diameters"], got["box"]
     phi = float(np.pi / 6 * np.sum(d ** 3) / np.prod(box))
     overlap = largest_relative_overlap(x, d / 2, box)
@@ -124,13 +127,18 @@ def run_peer(python: Path, radii, seed: int, threads: int) -> dict:
 
 
 def largest_relative_overlap(x, r, box):
-    """max over touching pairs of (r_i + r_j − d_ij) / (2 min(r_i, r_j)), periodic cube."""
+    """max over touching pairs of (r_i + r_j − d_ij) / (2 min(r_i, r_j)), periodic cube
+    (nearest images). Each sphere searches within its own diameter, which finds every pair
+    from its larger sphere (r_i + r_j ≤ 2 max(r_i, r_j)): ~8 φ N candidates, not the N²
+    that one search radius of 2 r_max gives a broad law."""
     x = np.mod(x, box)
     tree = cKDTree(x, boxsize=box)
-    pairs = tree.query_pairs(2 * r.max(), output_type="ndarray")
-    if len(pairs) == 0:
+    found = tree.query_ball_point(x, 2 * r, return_sorted=False)
+    i = np.repeat(np.arange(r.size), [len(f) for f in found])
+    j = np.concatenate([np.asarray(f, dtype=np.int64) for f in found])
+    i, j = i[i != j], j[i != j]
+    if i.size == 0:
         return 0.0
-    i, j = pairs.T
     dx = x[i] - x[j]
     dx -= box * np.round(dx / box)
     depth = r[i] + r[j] - np.linalg.norm(dx, axis=1)
@@ -215,6 +223,7 @@ def main():
     ap.add_argument("--check-max-n", type=int, default=1000,
                     help="brute-force convergence check up to this many spheres")
     ap.add_argument("--threads", type=int, default=1, help="RCPGenerator's OpenMP threads")
+    ap.add_argument("--keep", type=Path, help="folder to keep RCPGenerator's packings in (.npz)")
     args = ap.parse_args()
     counts = args.n * len(args.laws) if len(args.n) == 1 else args.n
     if len(counts) != len(args.laws):
@@ -236,7 +245,7 @@ def main():
         row["farr_groot"] = farr_groot_rcp(radii)
         row["farr_groot_law"] = farr_groot_rcp(law_from_mapping("radius", radius))
         if python is not None:
-            row["rcpgenerator"] = run_peer(python, radii, args.seed, args.threads)
+            row["rcpgenerator"] = run_peer(python, radii, args.seed, args.threads, args.keep)
         rows.append(row)
         print(json.dumps(row), flush=True)
     print(json.dumps({"benchmark": "packing_rcpgenerator", "peer": args.peer,

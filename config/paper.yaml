@@ -26,12 +26,22 @@ packing:
       radius: {law: lognormal, median: 40.0, sigma: 0.35, min: 10.0, max: 100.0}
       sigma_max: 0.05
       mass: linear               # as in config/paper_small.yaml
-    fines:
-      count: 998000              # 0.08 of the solid volume, 1e6 spheres in all
-      radius: {law: power, exponent: -3.0, min: 1.0, max: 10.0}
+    # The fines, 998 000 radii of r^-3 on [1, 10] um (0.08 of the solid volume, 1e6 spheres
+    # in all), as two types: the same law cut at 5 um, in its number proportions
+    # (P(r > 5 um) = (5^-2 - 10^-2) / (1 - 10^-2) = 0.0303), so together they are that law.
+    # The coarse ones are inserted first: inserted together, the many small fines already
+    # placed exclude almost every spot for the 10 um ones (a scaled-down copy left 29 of 64 870
+    # unplaced after 200 rounds; docs/workflow.md).
+    coarse_fines:
+      count: 30242
+      radius: {law: power, exponent: -3.0, min: 5.0, max: 10.0}
       sigma_max: 0.05            # the grains' value: with 0.02 a grain-fine pair must meet
                                  # the fines' narrower window, and wedged fines needed the
                                  # radius aid to converge
+    fines:
+      count: 967758
+      radius: {law: power, exponent: -3.0, min: 1.0, max: 5.0}
+      sigma_max: 0.05            # as coarse_fines
   neighbour: {skin: 2.0}         # as in config/paper_small.yaml (fewer rebuilds while the
                                  # grains move; the default 0.3 x median radius is 0.4 um)
   engine:
@@ -45,10 +55,10 @@ packing:
     - name: clogging             # fines into the pores (overlaps up to 0.25 resolved by the
                                  # dynamics); grains frozen; a fine stops where it first touches
                                  # a grain (attach_to), more often in throats and at contacts
-      insert: {fines: {tolerance: 0.25}}
+      insert: {coarse_fines: {tolerance: 0.25}, fines: {tolerance: 0.25}}   # in this order
       freeze: [grains]
       attraction_range: 0.0
-      attach_to: {fines: [grains]}
+      attach_to: {coarse_fines: [grains], fines: [grains]}
       random_force: 0.3
       damping: 10.0
       until: max_steps           # most fines attached by then; the rest are pulled onto their
