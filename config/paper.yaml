@@ -10,7 +10,7 @@
 # region (1600^3 voxels at h = 0.25 um) and the flow a (200 um)^3 sub-volume (800^3 voxels at
 # h = 0.25 um). Protocol: that of config/paper_small.yaml at this scale (a loose grain
 # framework, fines clogging its pores at grain surfaces, a box compaction of everything to
-# a low porosity); a scaled-down copy converged: docs/workflow.md, "The paper study's
+# a low porosity); its design and a scaled-down check: docs/workflow.md, "The paper study's
 # protocol". Lengths in um.
 study: paper
 
