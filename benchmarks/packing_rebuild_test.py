@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 import packing
-from packing import engine, neighbours
+from packing import neighbours
 from packing_million import million_config
 
 ap = argparse.ArgumentParser()
@@ -91,12 +91,10 @@ class Virtual:
 
 
 virtual = {k: Virtual(k) for k in ("old", "new", "fast")}
-original = engine._Run.on_step
 trace = []
 
 
-def on_step(run, stage):
-    original(run, stage)
+def on_step(stage):
     s = stage.state
     for v in virtual.values():
         v.step(stage.step, s.ids, s.x, s.r, stage.box, stage.periodic, stage.skin)
@@ -106,11 +104,10 @@ def on_step(run, stage):
         print(json.dumps(trace[-1]), file=sys.stderr, flush=True)
 
 
-engine._Run.on_step = on_step
 cfg = million_config(a.n, 0.55, a.skin, a.max_steps)
 cfg["seed"] = a.seed
 t0 = time.perf_counter()
-p = packing.run(cfg)
+p = packing.run(cfg, observe=on_step)
 st = p.config["run"]["stages"][0]
 ru = resource.getrusage(resource.RUSAGE_SELF)
 print(json.dumps({"n": a.n, "skin": a.skin, "seed": a.seed, "steps": p.steps,

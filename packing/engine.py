@@ -54,8 +54,9 @@ class _Run:
     batches and writes checkpoints and the output.
     """
 
-    def __init__(self, cfg: PackingConfig, comm, checkpoint, progress_stream, log_interval):
-        self.cfg, self.comm, self.checkpoint = cfg, comm, checkpoint
+    def __init__(self, cfg: PackingConfig, comm, checkpoint, progress_stream, log_interval,
+                 observe=None):
+        self.cfg, self.comm, self.checkpoint, self.observe = cfg, comm, checkpoint, observe
         self.is_root = comm.Get_rank() == 0
         self.progress_stream, self.log_interval = progress_stream, log_interval
         self.rng = np.random.default_rng(cfg.seed)
@@ -157,6 +158,8 @@ class _Run:
         return self.result() if self.is_root else None
 
     def on_step(self, runner: Stage) -> None:
+        if self.observe is not None:
+            self.observe(runner)
         every, step = self.cfg.checkpoint_every, self.steps + runner.step
         due = self.checkpoint is not None and every and step % every == 0
         if due:
@@ -199,7 +202,7 @@ class _Run:
 
 
 def run(config, comm=None, *, checkpoint=None, resume=None, progress_stream=None,
-        log_interval: float = 5.0) -> Packing | None:
+        log_interval: float = 5.0, observe=None) -> Packing | None:
     """Build a sphere packing from a packing config.
 
     Parameters
@@ -222,6 +225,10 @@ def run(config, comm=None, *, checkpoint=None, resume=None, progress_stream=None
         Where progress lines go on rank 0 (``None``: only the ``packing`` logger).
     log_interval : float
         Seconds between progress lines.
+    observe : callable, optional
+        Called on every rank after every step with the running :class:`packing.stage.Stage`
+        (its ``state``, ``step``, ``box``, ``skin``, ``rebuilds``), to watch a run without
+        changing it (benchmarks, monitoring); it must not modify the stage.
 
     Returns
     -------
@@ -243,7 +250,7 @@ def run(config, comm=None, *, checkpoint=None, resume=None, progress_stream=None
     if comm is None:
         from mpi4py import MPI
         comm = MPI.COMM_SELF
-    protocol = _Run(load(config), comm, checkpoint, progress_stream, log_interval)
+    protocol = _Run(load(config), comm, checkpoint, progress_stream, log_interval, observe)
     if resume is not None:
         checkpoints.resume(protocol, resume)
     with deferred_interrupts():  # a signal ends the run after a step, with a checkpoint

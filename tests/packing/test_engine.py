@@ -42,6 +42,16 @@ def test_small_multiscale_run_converges_and_brute_force_agrees(small_run):
     assert max(v["max_relative_change"] for v in report.values()) <= 0.05 + 1e-12
 
 
+def test_an_observer_sees_every_step_and_changes_nothing(small_run):
+    seen = []
+    watched = packing.run(SMALL, observe=lambda stage: seen.append(
+        (stage.step, stage.state.x.shape[0], stage.rebuilds)))
+    assert [s[0] for s in seen] == list(range(1, small_run.steps + 1))
+    assert {s[1] for s in seen} == {162} and seen[-1][2] >= 1
+    np.testing.assert_array_equal(watched.center, small_run.center)
+    np.testing.assert_array_equal(watched.radius, small_run.radius)
+
+
 def test_same_seed_gives_identical_file(tmp_path):
     short = dict(SMALL, engine=dict(SMALL["engine"], max_steps=400, until="max_steps"))
     first = packing.run(short)
