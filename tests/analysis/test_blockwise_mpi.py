@@ -160,7 +160,8 @@ def test_checkpoints_within_a_measure_pass_between_serial_and_ranks(tmp_path):
                               "tests.analysis.mpi_killed_blockwise", str(image), str(study),
                               str(output), "2"], capture_output=True, text=True, env=env,
                              timeout=300, cwd=Path(__file__).resolve().parents[2])
-    assert stopped.returncode == 0 and stopped.stdout.split() == ["stopped"] * 2, stopped.stderr
+    # one line per rank; the two ranks' lines may interleave
+    assert stopped.returncode == 0 and stopped.stdout.count("stopped") == 2, stopped.stderr
     with h5py.File(partial_folder(output) / "s2.blocks.h5") as f:
         assert int(f["passes/0"].attrs["done"]) == 4
     with _CountingFile(image) as source:

@@ -6,7 +6,6 @@ import dataclasses
 import io
 import os
 import signal
-import sys
 import types
 
 import h5py
@@ -19,6 +18,7 @@ from analysis.blockresume import MeasureCheckpoint, blocks_path
 from analysis.blocks import ArraySource
 from analysis.checkpoint import partial_folder, run_key
 from pipeline_common import ConfigError, contract
+from tests.conftest import assert_same_tree
 
 from .test_blockwise import IMAGES
 
@@ -67,23 +67,6 @@ def _block_starts(reads):
     return [i for i, read in enumerate(reads) if i == 0 or read[:2] != reads[i - 1][:2]]
 
 
-def _assert_same(a, b, where=""):
-    """Two measure results equal field by field, arrays bit for bit."""
-    if dataclasses.is_dataclass(a):
-        assert type(a) is type(b), where
-        for f in dataclasses.fields(a):
-            _assert_same(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
-    elif isinstance(a, (tuple, list)):
-        assert len(a) == len(b), where
-        for i, (x, y) in enumerate(zip(a, b)):
-            _assert_same(x, y, f"{where}[{i}]")
-    elif isinstance(a, np.ndarray):
-        assert a.dtype == b.dtype, where
-        np.testing.assert_array_equal(a, b, err_msg=where)
-    else:
-        assert a == b or (a != a and b != b), where      # NaN equals NaN here
-
-
 @pytest.fixture(scope="module")
 def references():
     """Per resumable measure: the uninterrupted result and the boxes it read."""
@@ -117,7 +100,7 @@ def test_a_killed_measure_resumes_after_its_checkpointed_blocks(tmp_path, refere
     source, stream = Recording(IMAGES["random"]), io.StringIO()
     result = _run(source, _config(measure), output, stream)
     assert source.reads == reads[at:]                  # the blocks before the kill: not again
-    _assert_same(getattr(result, measure), reference, measure)
+    assert_same_tree(getattr(result, measure), reference, measure)
     done = starts.index(at) - (len(starts) // 2 if measure == "psd" and share > 0.5 else 0)
     assert done > 0
     assert "blocks (from the checkpoint)" in stream.getvalue()
@@ -136,7 +119,7 @@ def test_the_psd_thickness_pass_resumes_with_the_distances_of_the_first(tmp_path
     source = Recording(IMAGES["random"])
     result = _run(source, _config("psd"), output, stream).psd
     assert source.reads == reads[at:]
-    _assert_same(result, reference, "psd")
+    assert_same_tree(result, reference, "psd")
     n = len(starts) // 2
     assert f"resuming its distance pass after {n} of {n} blocks" in stream.getvalue()
     assert f"resuming its thickness pass after 3 of {n} blocks" in stream.getvalue()
@@ -175,16 +158,6 @@ def test_no_checkpoint_with_a_null_interval(tmp_path, references):
     assert source.reads == reads
 
 
-@pytest.fixture
-def stage_handlers():
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    contract.install_signal_handlers()
-    yield
-    for s, handler in saved.items():
-        signal.signal(s, handler)
-    sys.unraisablehook = sys.__unraisablehook__
-
-
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_ends_the_measure_after_its_block_with_a_checkpoint(
         tmp_path, references, stage_handlers, signum):
@@ -198,7 +171,7 @@ def test_a_signal_ends_the_measure_after_its_block_with_a_checkpoint(
     source = Recording(IMAGES["random"])
     result = _run(source, config, output)
     assert source.reads == reads[21:]                  # the block the signal came in: saved
-    _assert_same(result.types, reference, "types")
+    assert_same_tree(result.types, reference, "types")
 
 
 @pytest.mark.parametrize("change", ["image", "config"])
@@ -211,7 +184,7 @@ def test_a_checkpoint_of_another_image_or_config_is_said_and_ignored(tmp_path, r
                                else "image-a"), io.StringIO()
     result = _run(source, config, output, stream)
     assert source.reads == reads
-    _assert_same(result.s2, reference, "s2")
+    assert_same_tree(result.s2, reference, "s2")
     assert ("analysis: s2: the checkpoint s2.blocks.h5 is not used: it was made for another "
             "image or config; computing s2 from its first block") in stream.getvalue()
 
@@ -240,7 +213,7 @@ def test_a_checkpoint_cut_in_other_blocks_is_said_and_ignored(tmp_path):
     result = bw.blockwise_s2(source, 5, (True, False, True), 3.0, checkpoint=MeasureCheckpoint(
         path, "key", "s2", 0, progress=stream))
     assert len(source.reads) == len(source.blocks(5))
-    _assert_same(result, reference)
+    assert_same_tree(result, reference)
     assert ("the checkpoint of its blocks pass is not used: it was cut as {'block': [6, 6, 6], "
             "'blocks': 48}, this run as {'block': [5, 5, 5], 'blocks': 80}; the pass starts "
             "from its first block") in stream.getvalue()
@@ -264,7 +237,7 @@ def test_a_damaged_checkpoint_is_said_and_ignored(tmp_path, references, damage):
     source, stream = Recording(IMAGES["random"]), io.StringIO()
     result = _run(source, _config("psd"), output, stream)
     assert source.reads == reads
-    _assert_same(result.psd, reference, "psd")
+    assert_same_tree(result.psd, reference, "psd")
     assert "analysis: psd: the checkpoint psd.blocks.h5 is not used: it cannot be read (" \
         in stream.getvalue()
     assert "computing psd from its first block" in stream.getvalue()

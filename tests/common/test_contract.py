@@ -2,7 +2,6 @@
 shared axis / periodicity checks (the CLIs through subprocesses: tests/faults/test_seams.py)."""
 import os
 import signal
-import sys
 import time
 
 import numpy as np
@@ -42,16 +41,6 @@ def test_room_is_summed_over_the_outputs_of_one_file_system(tmp_path):
     check_room(outputs, {"-o": free * 0.4, "--flow": free * 0.4, "--log": 1e30})  # --log not given
     with pytest.raises(ResourceError, match="-o and --flow needs about"):
         check_room(outputs, {"-o": free * 0.6, "--flow": free * 0.6})
-
-
-@pytest.fixture
-def stage_handlers():
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    contract.install_signal_handlers()
-    yield
-    for s, handler in saved.items():
-        signal.signal(s, handler)
-    sys.unraisablehook = sys.__unraisablehook__
 
 
 def test_a_deferred_signal_waits_for_the_loop_and_a_second_one_does_not(stage_handlers):

@@ -19,6 +19,7 @@ from analysis.config import MEASURES, AnalysisConfig
 from analysis.core import analyse
 from analysis.io import read_analysis
 from pipeline_common import code_version, provenance
+from tests.conftest import assert_same_tree
 from voxelize.io import read_image, write_image
 
 from .conftest import kill, run_cli, start, wait_for
@@ -38,25 +39,20 @@ def _assert_same(a, b, skip=()):
     """Every field of two AnalysisResults equal (arrays bit for bit), timings aside."""
     for f in dataclasses.fields(a):
         if f.name not in ("seconds", *skip):
-            _assert_tree_equal(getattr(a, f.name), getattr(b, f.name), f.name)
+            assert_same_tree(getattr(a, f.name), getattr(b, f.name), f.name)
 
 
-def _assert_tree_equal(a, b, where):
-    if dataclasses.is_dataclass(a):
-        assert type(a) is type(b), where
-        for f in dataclasses.fields(a):
-            _assert_tree_equal(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
-    elif isinstance(a, (tuple, list)):
-        assert len(a) == len(b), where
-        for i, (x, y) in enumerate(zip(a, b)):
-            _assert_tree_equal(x, y, f"{where}[{i}]")
-    elif isinstance(a, np.ndarray):
-        assert a.dtype == b.dtype, where
-        np.testing.assert_array_equal(a, b, err_msg=where)
-    elif isinstance(a, float) and np.isnan(a):
-        assert np.isnan(b), where
-    else:
-        assert a == b, where
+def _assert_outputs_equal(reference, out):
+    """``out``'s analysis.json (but its timings) and analysis.h5 equal the uninterrupted
+    run's ref.json and ref.h5 in ``reference``."""
+    ref, got = (json.loads(p.read_text()) for p in (reference / "ref.json", out / "analysis.json"))
+    assert {k: v for k, v in ref.items() if not k.startswith("seconds_")} == \
+           {k: v for k, v in got.items() if not k.startswith("seconds_")}
+    a, b = read_analysis(reference / "ref.h5"), read_analysis(out / "analysis.h5")
+    assert sorted(a) == sorted(b)
+    for name in a:
+        if isinstance(a[name], np.ndarray):
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
 @pytest.fixture(scope="module")
@@ -134,7 +130,7 @@ def test_saved_measures_of_other_code_are_named_and_computed_again(small, tmp_pa
     stream = io.StringIO()
     result = ckpt.analyse_resumable(image, config, output, progress=stream)
     for name in config.measures:
-        _assert_tree_equal(getattr(result, name), getattr(reference, name), name)
+        assert_same_tree(getattr(result, name), getattr(reference, name), name)
     assert computed == [("porosity",), ("psd",)]
     notices = [line for line in stream.getvalue().splitlines() if "other code" in line]
     assert notices == [(f"analysis: the saved partial results of porosity, psd were made by "
@@ -200,14 +196,7 @@ def test_analysis_killed_then_rerun_reuses_finished_measures_and_equals_uninterr
     for measure in saved:
         assert f"measure={measure}, reused=1" in rerun.stderr
     assert sorted(p.name for p in out.iterdir()) == ["analysis.h5", "analysis.json"]
-    ref, got = (json.loads(p.read_text()) for p in (tmp_path / "ref.json", out / "analysis.json"))
-    assert {k: v for k, v in ref.items() if not k.startswith("seconds_")} == \
-           {k: v for k, v in got.items() if not k.startswith("seconds_")}
-    a, b = read_analysis(tmp_path / "ref.h5"), read_analysis(out / "analysis.h5")
-    assert sorted(a) == sorted(b)
-    for name in a:
-        if isinstance(a[name], np.ndarray):
-            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    _assert_outputs_equal(tmp_path, out)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGKILL,
@@ -245,12 +234,5 @@ def test_blockwise_measure_killed_halfway_resumes_after_its_saved_blocks(tmp_pat
     assert "measure=porosity, block=8, reused=1" in rerun.stderr
     assert f"analysis: psd: resuming its distance pass after {done} of 125 blocks" in rerun.stderr
     assert f"measure=psd, block=8, reused=0, resumed_blocks={done}," in rerun.stderr
-    ref, got = (json.loads(p.read_text()) for p in (tmp_path / "ref.json", out / "analysis.json"))
-    assert {k: v for k, v in ref.items() if not k.startswith("seconds_")} == \
-           {k: v for k, v in got.items() if not k.startswith("seconds_")}
-    a, b = read_analysis(tmp_path / "ref.h5"), read_analysis(out / "analysis.h5")
-    assert sorted(a) == sorted(b)
-    for name in a:
-        if isinstance(a[name], np.ndarray):
-            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    _assert_outputs_equal(tmp_path, out)
     assert sorted(p.name for p in out.iterdir()) == ["analysis.h5", "analysis.json"]
