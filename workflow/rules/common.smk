@@ -285,7 +285,8 @@ STAGE_SECTIONS["lbm"] = resolve_stage_section(
     "lbm", {**_LBM_SECTION, **({"bounce_back": _BOUNCE_BACK_LIST[0]} if _BOUNCE_BACK_LIST else {})})
 COMPARED_BOUNCE_BACKS = [resolve_stage_section("lbm", {**_LBM_SECTION, "bounce_back": scheme})["bounce_back"]
                          for scheme in _BOUNCE_BACK_LIST[1:]]
-if len({STAGE_SECTIONS["lbm"]["bounce_back"], *COMPARED_BOUNCE_BACKS}) != len(_BOUNCE_BACK_LIST or [0]):
+_SCHEMES = [STAGE_SECTIONS["lbm"]["bounce_back"], *COMPARED_BOUNCE_BACKS]
+if len(set(_SCHEMES)) != len(_SCHEMES):
     raise ConfigError("lbm.bounce_back", config["lbm"]["bounce_back"], "distinct schemes")
 
 
@@ -293,8 +294,7 @@ def _resolution_name(voxel_size):
     return f"{float(voxel_size):g}"
 
 
-LBM_NEEDS_PACKING = any(scheme != "halfway" for scheme in  # exact wall positions
-                        [STAGE_SECTIONS["lbm"]["bounce_back"], *COMPARED_BOUNCE_BACKS])
+LBM_NEEDS_PACKING = any(scheme != "halfway" for scheme in _SCHEMES)  # exact wall positions
 if IMAGE_STUDY:  # the scan's voxel size, then its coarsened copies
     SCAN_FACTORS = {_resolution_name(SCAN.voxel_size * f): f for f in (1, *SCAN.coarsen)}
     RESOLUTIONS = list(SCAN_FACTORS)

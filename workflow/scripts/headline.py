@@ -25,6 +25,7 @@ from report_tables import (
     read_rev,
     read_rows,
     relative_change,
+    scheme_of,
     variants,
 )
 
@@ -135,7 +136,7 @@ def variant_section(variant, rows, rev, flow_region, rev_resolution, reference):
     runs = k_runs(rows)  # flow axes; with further bounce-back schemes also "x_halfway" etc.
     axes = [a for a in runs if "_" not in a]
     beside = list(dict.fromkeys(r.partition("_")[2] for r in runs if "_" in r))
-    schemes = (f"<br><small>{html.escape(k_label(rows, axes[0]).split(' ', 1)[1])}; below: "
+    schemes = (f"<br><small>{html.escape(scheme_of(rows, axes[0]))}; below: "
                + html.escape(", ".join(beside)) + "</small>") if beside and axes else ""
     header = ("<tr><th>h (µm)</th>" + "".join(f"<th>{title}</th>" for _, title in COLUMNS)
               + "".join(f"<th>k<sub>{a}</sub> (D){schemes}</th>" for a in axes) + "</tr>")

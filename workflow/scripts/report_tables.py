@@ -55,14 +55,19 @@ def k_runs(rows):
     return primary + sorted(present - set(primary), key=lambda s: (s.partition("_")[2], s))
 
 
+def scheme_of(rows, suffix):
+    """The bounce-back scheme of the k column ``k_darcy_<suffix>``: the one the suffix names
+    (``x_halfway``), else the study's as its runs recorded it (``lbm_bounce_back_x``)."""
+    axis, _, scheme = suffix.partition("_")
+    return scheme or next((r[f"lbm_bounce_back_{axis}"] for r in rows
+                           if r.get(f"lbm_bounce_back_{axis}")), "")
+
+
 def k_label(rows, suffix):
     """``k<sub>x</sub>``, with the bounce-back scheme when the rows hold more than one."""
-    axis, _, scheme = suffix.partition("_")
-    label = f"k<sub>{axis}</sub>"
+    label = f"k<sub>{suffix.partition('_')[0]}</sub>"
     if any("_" in s for s in k_runs(rows)):
-        scheme = scheme or next((r.get(f"lbm_bounce_back_{axis}") for r in rows
-                                 if r.get(f"lbm_bounce_back_{axis}")), "")
-        label += f" {scheme}"
+        label += f" {scheme_of(rows, suffix)}"
     return label
 
 
