@@ -137,7 +137,8 @@ def _tiny_study(**changes):
 @pytest.mark.parametrize("changes, message", [
     ({"study": "two words"}, "study: got 'two words'; allowed: a string matching"),
     pytest.param({"lbmm": {}}, "lbmm: got {}; allowed: one of the known keys", marks=pytest.mark.slow),
-    pytest.param({"packing": None}, "packing: got None; allowed: a value is required", marks=pytest.mark.slow),
+    pytest.param({"packing": None}, "image: got None; allowed: exactly one of packing: (spheres to pack",
+                 marks=pytest.mark.slow),
     pytest.param({"sweeps.seed": [1, -2]}, "sweeps.seed[1]: got -2; allowed: a number >= 0", marks=pytest.mark.slow),
     pytest.param({"sweeps.sigma_max": [0.05, 1.5]},
                  "sweeps.sigma_max[1]: got 1.5; allowed: a number <= 1", marks=pytest.mark.slow),
@@ -191,8 +192,7 @@ def _tiny_study(**changes):
                                         "compaction": {"mode": "box", "target_solid_fraction": 0.4}}]},
      "voxelize.crop: got False; allowed: true: packing.protocol[0] shrinks the box", marks=pytest.mark.slow),
     pytest.param({"voxelize.voxel_size": [0.05]}, "voxelize.voxel_size: got 0.05; allowed: a voxel size whose "
-     "image ((800, 800, 800) voxels) the analysis can hold: it needs 10.5 GiB, "
-     "resources.analysis.mem_mb allows 3.91 GiB",
+     "image ((800, 800, 800) voxels) the analysis can handle within its budget of 3.91 GiB",
      marks=pytest.mark.slow),
     ({"subvolumes.rev_resolution": 3.0},
      "subvolumes.rev_resolution: got 3.0; allowed: null or one of the study's voxel sizes: 2, 1"),
