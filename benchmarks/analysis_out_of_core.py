@@ -1,29 +1,30 @@
 """Out-of-core analysis: peak memory and time per measure on an image larger than the budget.
 
     NUMBA_NUM_THREADS=2 python benchmarks/analysis_out_of_core.py [--n 512] [--memory 256MiB]
-        [--s2-r-max 16] [--no-compare]
+        [--s2-r-max 16] [--no-compare] [--no-alone]
 
-Writes a periodic Boolean model of balls (r = 8 voxels, porosity 0.35) as an n³
-``image.h5`` slab by slab (the image is never whole in memory), then runs
+Voxelizes a periodic Boolean model of balls (r = 8 voxels, porosity 0.35) into an n³
+``image.h5`` blockwise (the image is never whole in memory), then runs
 ``python -m analysis`` on it in a fresh process with ``analysis: {memory: <budget>}``: its
 in-memory estimate is far above the budget, so it goes block by block. Reported: that
 child's peak RSS (``ru_maxrss`` from ``os.wait4``) and the time of each measure (from
 ``analysis.json``); each measure again alone in a fresh process, its peak RSS beside the
 planned bytes and above the baseline (a process that imports and compiles the same
-kernels on a small image, then stops); and, unless ``--no-compare``, the in-memory run of
+kernels on a small image, then stops), unless ``--no-alone``; and, unless ``--no-compare``, the in-memory run of
 the same image (its peak RSS, times, and every scalar compared with the blockwise ones).
 JSON to benchmarks/out/analysis_out_of_core_<n>.json.
 
-The command for 2048³ in 8 GiB (not run on a shared machine; the image alone is 8 GiB
-uncompressed, 0.5–1 GB as LZ4 on disk):
+The command for 2048³ in 8 GiB (the image alone is 8 GiB uncompressed, about 1 GB as LZ4
+on disk):
 
-    python benchmarks/analysis_out_of_core.py --n 2048 --memory 8GiB --no-compare
+    python benchmarks/analysis_out_of_core.py --n 2048 --memory 8GiB --no-compare --no-alone
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -36,40 +37,25 @@ sys.path[:0] = [str(Path(__file__).resolve().parents[i]) for i in (0, 1)]
 from analysis import AnalysisConfig, memory_estimate  # noqa: E402
 from analysis.blockwise import blockwise_estimate  # noqa: E402
 from analysis_common import OUT, REPO  # noqa: E402
-from voxelize.io import ImageWriter  # noqa: E402
+from voxelize import voxelize_to_file  # noqa: E402
 
-RADIUS, POROSITY, SLAB = 8.0, 0.35, 64
+RADIUS, POROSITY = 8.0, 0.35
 
 
-def write_boolean_image(path, n, seed=11) -> float:
-    """Write a periodic n³ Boolean model of balls, slab by slab; returns its porosity."""
+def write_boolean_image(path, n, seed=11) -> dict:
+    """Voxelize a periodic n³ Boolean model of balls (radius 8 voxels, Poisson centres) into
+    ``path`` blockwise with :func:`voxelize.voxelize_to_file` (LZ4, no x-fastest view); the
+    image is never whole in memory. Returns the porosity, the voxel pass's wall and CPU time
+    and this process's peak RSS afterwards."""
     rng = np.random.default_rng(seed)
     count = rng.poisson(-np.log(POROSITY) / (4 / 3 * np.pi * RADIUS**3) * n**3)
-    centres = rng.random((count, 3)) * n
-    reach = int(np.ceil(RADIUS))
-    offsets = np.arange(-reach - 1, reach + 2)
-    pore_voxels = 0
-    with ImageWriter(path, (n, n, n)) as writer:
-        for x0 in range(0, n, SLAB):
-            x1 = min(x0 + SLAB, n)
-            solid = np.zeros((x1 - x0, n, n), bool)
-            gap = (centres[:, 0] - x0) % n                  # periodic distance past x0
-            near = (gap < x1 - x0 + reach + 1) | (gap > n - reach - 1)
-            for c in centres[near]:
-                base = np.floor(c).astype(int)
-                xs = (base[0] + offsets) % n
-                keep = (xs >= x0) & (xs < x1)
-                if not keep.any():
-                    continue
-                idx = [xs[keep] - x0, (base[1] + offsets) % n, (base[2] + offsets) % n]
-                d = [(base[0] + offsets - c[0])[keep], base[1] + offsets - c[1],
-                     base[2] + offsets - c[2]]
-                solid[np.ix_(*idx)] |= (d[0][:, None, None] ** 2 + d[1][None, :, None] ** 2
-                                        + d[2][None, None, :] ** 2) < RADIUS**2
-            pore_voxels += int(np.count_nonzero(~solid))
-            writer.write_labels((x0, 0, 0), solid.view(np.uint8))
-        writer.finish(voxel_size=1.0, periodic=(True,) * 3, type_names=["grains"])
-    return pore_voxels / n**3
+    summary = voxelize_to_file(path, rng.random((count, 3)) * n, np.full(count, RADIUS),
+                               np.full(3, float(n)), 1.0, type_names=["grains"],
+                               compression_name="lz4", xdmf_view=False, continuum_shifts=2,
+                               show_progress=False)
+    return {"porosity": 1.0 - summary.solid_fraction_voxels, "balls": int(count),
+            "voxel_pass_s": summary.voxel_seconds, "voxel_pass_cpu_s": summary.voxel_cpu_seconds,
+            "peak_rss_mib_after": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
 def _run_child(args) -> tuple[float, float]:
@@ -121,6 +107,8 @@ def main() -> None:
     parser.add_argument("--s2-r-max", type=float, default=16.0)
     parser.add_argument("--no-compare", action="store_true",
                         help="skip the in-memory run (it needs about 22 B/voxel)")
+    parser.add_argument("--no-alone", action="store_true",
+                        help="skip running each measure again alone in a fresh process")
     parser.add_argument("--tmp", default=None, help="folder for the image (default: $TMPDIR)")
     parser.add_argument("--child", nargs=2, metavar=("IMAGE", "MEASURE"), help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -138,19 +126,19 @@ def main() -> None:
                                                    config.budget_bytes)}
     with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:
         folder = Path(tmp)
-        warm = folder / "warm.h5"
+        warm = folder / "warm_image.h5"
         write_boolean_image(warm, 40)
         run_analysis(warm, folder, "warm", dict(section, blockwise=True, block=16))
         image = folder / "image.h5"
         start = time.perf_counter()
-        report["porosity_written"] = write_boolean_image(image, args.n)
+        report["voxelize"] = write_boolean_image(image, args.n)
         report["write_s"] = time.perf_counter() - start
         report["image_mib_on_disk"] = image.stat().st_size / 2**20
         report["blockwise"] = run_analysis(image, folder, "blockwise", section)
         common = ["--memory", args.memory, "--s2-r-max", args.s2_r_max, "--child", image]
         report["baseline_rss_mib"] = _run_child([__file__, *common, "none"])[1]
         report["per_measure"] = {}
-        for measure in config.measures:                 # one fresh process per measure
+        for measure in () if args.no_alone else config.measures:  # one fresh process each
             wall, peak = _run_child([__file__, *common, measure])
             report["per_measure"][measure] = {
                 "peak_rss_mib": peak, "above_baseline_mib": peak - report["baseline_rss_mib"],
