@@ -30,8 +30,6 @@ import sys
 import time
 from pathlib import Path
 
-import edt
-import numba
 import numpy as np
 import scipy.fft
 from scipy import ndimage
@@ -639,7 +637,7 @@ def _thickness_block(source, lo, hi, periodic, grow, h) -> np.ndarray:
     return painted[own]
 
 
-def _exact_distances(source, lo, hi, periodic, halo, threads, budget):
+def _exact_distances(source, lo, hi, periodic, halo, budget):
     """The distance transform (voxels) on the block [lo, hi), from a box with a halo grown
     until every block voxel's nearest solid voxel lies inside it; a block whose box would
     not fit the budget is split in two along its longest edge, recursively.
@@ -662,19 +660,21 @@ def _exact_distances(source, lo, hi, periodic, halo, threads, budget):
             middle = lo[axis] + extent[axis] // 2
             first_hi = tuple(middle if a == axis else v for a, v in enumerate(hi))
             second_lo = tuple(middle if a == axis else v for a, v in enumerate(lo))
-            first, halo = _exact_distances(source, lo, first_hi, periodic, halo, threads,
-                                           budget)
-            second, halo = _exact_distances(source, second_lo, hi, periodic, halo, threads,
-                                            budget)
+            first, halo = _exact_distances(source, lo, first_hi, periodic, halo, budget)
+            second, halo = _exact_distances(source, second_lo, hi, periodic, halo, budget)
             return first + second, halo
         check_memory(need, f"the distance transform of "
                      f"a voxel with a halo of {halo} voxels", "raise analysis.memory",
                      limit_bytes=budget)
         pore, core = source.read_pore(lo, hi, periodic, halo, halo)
-        dist = edt.edt(pore, black_border=False, parallel=threads)[core]
-        del pore
-        if dist.max() <= halo:
-            return [np.ascontiguousarray(dist)], halo
+        if not pore.all():                 # else no distance is known yet: grow the halo
+            dist_sq = np.ascontiguousarray(squared_distance(pore, np.zeros(3, dtype=bool))[core])
+            del pore
+            dist = _kernels_thickness.root_float32(dist_sq, _kernels._n_chunks(dist_sq.shape[0]))
+            del dist_sq
+            if dist.max() <= halo:
+                return [dist], halo
+            del dist
         if halo >= top:
             raise ValueError("pore: the image has no solid voxel; distances to the solid "
                              "are undefined")
@@ -705,7 +705,6 @@ def blockwise_psd(source, block, periodic=False, bins=50, budget=None,
     """
     periodic = as_periodic(periodic)
     h = check_voxel_size(source.voxel_size)
-    threads = numba.get_num_threads()
     budget = available_memory_bytes() if budget is None else budget
     checkpoint = checkpoint or MeasureCheckpoint.none("psd", comm)
     state = {**_no_table(), "radius": 0.0, "halo": 2}
@@ -713,7 +712,7 @@ def blockwise_psd(source, block, periodic=False, bins=50, budget=None,
                            _merged_tables) as run:
         for lo, hi in run:
             parts, run.state["halo"] = _exact_distances(source, lo, hi, periodic,
-                                                         run.state["halo"], threads, budget)
+                                                         run.state["halo"], budget)
             tables = [(run.state["values"], run.state["counts"])]
             for dist in parts:
                 run.state["radius"] = max(run.state["radius"], float(dist.max()))
