@@ -26,15 +26,12 @@ import zlib
 from concurrent.futures import ThreadPoolExecutor
 
 import h5py
-import lz4.block
 import numpy as np
 
 from ._kernels_chunks import copy_reversed, copy_reversed_bytes, fletcher32
 
 #: HDF5 filter ids.
-_DEFLATE, _SHUFFLE, _FLETCHER32, _LZ4 = 1, 2, 3, 32004
-#: The LZ4 plugin's block size when its dataset gives none (1 GiB).
-_LZ4_DEFAULT_BLOCK = 1 << 30
+_DEFLATE, _SHUFFLE, _FLETCHER32 = 1, 2, 3
 
 
 class ChunkEncoder:
@@ -64,9 +61,6 @@ class ChunkEncoder:
                 steps.append(_shuffle_step(int(values[0])))
             elif filter_id == _FLETCHER32:
                 steps.append(_checksummed)
-            elif filter_id == _LZ4:
-                steps.append(_lz4_step(int(values[0]) if values and values[0] else
-                                       _LZ4_DEFAULT_BLOCK))
             else:
                 return None
         return cls(steps, tuple(dataset.chunks), dataset.dtype)
@@ -98,24 +92,6 @@ def _shuffle_step(itemsize: int):
         whole = raw.size // itemsize * itemsize
         return np.concatenate([raw[:whole].reshape(-1, itemsize).T.ravel(), raw[whole:]])
     return shuffle
-
-
-def _lz4_step(block_size: int):
-    def lz4_frames(data):
-        view = memoryview(data).cast("B")
-        total = len(view)
-        block = min(block_size, total)
-        if total > 2**31 - 1 or block == 0:
-            return None                              # the plugin refuses these too
-        parts = [total.to_bytes(8, "big"), block.to_bytes(4, "big")]
-        for first in range(0, total, block):
-            piece = view[first:first + block]
-            packed = lz4.block.compress(piece, mode="default", store_size=False)
-            if len(packed) >= len(piece):
-                packed = piece.tobytes()
-            parts += [len(packed).to_bytes(4, "big"), packed]
-        return b"".join(parts)
-    return lz4_frames
 
 
 def _checksummed(data):

@@ -68,17 +68,16 @@ class Rasterizer:
         lo = np.asarray(lo, np.int64)
         hi = np.asarray(hi, np.int64)
         if out is None:
-            out = np.zeros(tuple(hi - lo), np.uint8)
+            out = np.empty(tuple(hi - lo), np.uint8)
         elif not out.flags.c_contiguous:
             raise ValueError("Rasterizer.labels: out must be C-contiguous")
-        else:
-            out.fill(0)
         first = lo // self.block_size
         last = (hi - 1) // self.block_size
         bi, bj, bk = np.meshgrid(*(np.arange(a, b + 1) for a, b in zip(first, last)),
                                  indexing="ij")
         block_ids = ((bi * self._nblocks[1] + bj) * self._nblocks[2] + bk).ravel()
         img = self.images
+        out.fill(0)
         _kernels.rasterize_box(out, lo, block_ids, self.block_size, self._nblocks, self._shape,
                                self._start, self._items, img.cx, img.cy, img.cz, img.radius,
                                img.label, self._origin, self.grid.voxel_size)

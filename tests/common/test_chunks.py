@@ -1,5 +1,4 @@
-"""Chunks compressed in threads and stored directly equal the chunks HDF5 writes itself
-(for LZ4: the plugin's framing and decoded blocks)."""
+"""Chunks compressed in threads and stored directly equal the chunks HDF5 writes itself."""
 from concurrent.futures import ThreadPoolExecutor
 
 import h5py
@@ -63,44 +62,13 @@ def test_direct_chunks_equal_hdf5s_own(tmp_path, pool, filter_name, dtype):
         view_writer = DirectChunkWriter(view, pool)
         for k in range(0, SHAPE[2], CHUNKS[0]):
             view_writer.write((k, 0, 0), values[:, :, k:k + CHUNKS[0]], reversed_axes=True)
-        # the other hdf5plugin filters run inside HDF5 (same result, serial)
-        assert (writer.encoder is None) == (filter_name not in ("none", "gzip", "shuffle-gzip",
-                                                                "lz4"))
-        same = _same_lz4_frames if filter_name == "lz4" else _same_bytes
+        # the hdf5plugin filters run inside HDF5 (same result, serial)
+        assert (writer.encoder is None) == (filter_name not in ("none", "gzip", "shuffle-gzip"))
         for dataset in (whole, slabs):
             np.testing.assert_array_equal(dataset[()], values)
-            same(_stored_chunks(dataset), _stored_chunks(plain))
+            assert _stored_chunks(dataset) == _stored_chunks(plain)
         np.testing.assert_array_equal(view[()], values.T)
-        same(_stored_chunks(view), _stored_chunks(plain_view))
-
-
-def _same_bytes(ours, hdf5s):
-    assert ours == hdf5s
-
-
-def _lz4_blocks(stored):
-    """The LZ4 plugin's frames of one stored chunk (checksum cut off): its original size,
-    block size and, per block, whether it is stored as is and its decoded bytes."""
-    import lz4.block
-    total, block = int.from_bytes(stored[:8], "big"), int.from_bytes(stored[8:12], "big")
-    at, done, blocks = 12, 0, []
-    while done < total:
-        size = min(block, total - done)
-        packed = int.from_bytes(stored[at:at + 4], "big")
-        data = stored[at + 4:at + 4 + packed]
-        raw = packed == size
-        blocks.append((raw, data if raw else lz4.block.decompress(data, uncompressed_size=size)))
-        at, done = at + 4 + packed, done + size
-    assert at == len(stored) - 4                   # then the Fletcher-32 checksum
-    return total, block, blocks
-
-
-def _same_lz4_frames(ours, plugins):
-    """Same framing and decoded blocks as the plugin's chunks; the compressed bytes may
-    differ between LZ4 builds (the plugin's own build compresses a little less)."""
-    assert [mask for mask, _ in ours] == [mask for mask, _ in plugins]
-    for (_, mine), (_, theirs) in zip(ours, plugins):
-        assert _lz4_blocks(mine) == _lz4_blocks(theirs)
+        assert _stored_chunks(view) == _stored_chunks(plain_view)
 
 
 def test_blocks_not_of_whole_chunks_are_written_by_hdf5(tmp_path, pool):
@@ -124,34 +92,6 @@ def test_a_chunk_gzip_cannot_shrink_is_stored_as_hdf5_stores_it(tmp_path, pool):
         DirectChunkWriter(direct, pool).write((0, 0, 0), noise)
         assert _stored_chunks(direct) == _stored_chunks(plain)
         np.testing.assert_array_equal(direct[()], noise)
-
-
-@pytest.mark.parametrize("block_bytes", [0, 1000, 5000])
-def test_lz4_chunks_equal_the_plugins_in_blocks_and_where_it_cannot_shrink(tmp_path, pool,
-                                                                           block_bytes):
-    """The LZ4 plugin's framing: one block or several (the last one short), and a block
-    LZ4 does not shrink stored as is (noise), byte for byte as the plugin writes them."""
-    import hdf5plugin
-    rng = np.random.default_rng(5)
-    values = _values(np.uint8, seed=4)
-    values[:32] = rng.integers(0, 256, values[:32].shape, dtype=np.uint8)
-    with h5py.File(tmp_path / "c.h5", "w") as f:
-        made = [f.create_dataset(name, shape=SHAPE, dtype=np.uint8, chunks=CHUNKS,
-                                 fletcher32=True, **hdf5plugin.LZ4(nbytes=block_bytes))
-                for name in ("plain", "direct")]
-        made[0][...] = values
-        writer = DirectChunkWriter(made[1], pool)
-        assert writer.encoder is not None
-        writer.write((0, 0, 0), values)
-        ours = _stored_chunks(made[1])
-        _same_lz4_frames(ours, _stored_chunks(made[0]))
-        np.testing.assert_array_equal(made[1][()], values)
-        frames = [_lz4_blocks(stored) for _, stored in ours]
-        assert any(raw for _, _, blocks in frames for raw, _ in blocks)       # the noise
-        assert any(not raw for _, _, blocks in frames for raw, _ in blocks)   # the labels
-        if block_bytes:
-            assert all(block == min(block_bytes, total) for total, block, _ in frames)
-            assert max(len(blocks) for _, _, blocks in frames) > 1
 
 
 def test_no_encoder_for_a_nonzero_fill_value(tmp_path):
