@@ -8,13 +8,14 @@ plan and with the classic plan (fine spheres scan every coarser level), one forc
 evaluation and one kick-drift step; a rebuild is reported in force evaluations; with
 ``--baseline COMMIT`` also the build of that commit's ``packing/neighbours.py``. With
 ``--skins`` it also runs ``--steps`` steps from the same start with each skin at the same
-displacement cap (0.1 µm) and attraction range (1 µm), so the dynamics are the same and
-only the list changes: wall and CPU time per step (CPU time, summed over threads, is the
+displacement cap (0.1 µm) and attraction range (1 µm; a skin below it is refused, as the
+list would not hold the attraction partners), so the dynamics are the same and only the
+list changes: wall and CPU time per step (CPU time, summed over threads, is the
 steadier figure on a shared machine), rebuilds, pairs per sphere (runs interleaved).
 Prints JSON. Usage::
 
     NUMBA_NUM_THREADS=2 python benchmarks/packing_rebuild.py [--n 100000 1000000]
-        [--skins 0.5 1 2 3] [--steps 300] [--baseline a7e1794]
+        [--skins 1 2 3 4] [--steps 300] [--baseline a7e1794]
 """
 import argparse
 import importlib

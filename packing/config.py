@@ -487,9 +487,31 @@ def _check_spheres_fit_box(cfg: PackingConfig) -> None:
                               f"{AXES[axis]} ({2 * r_max:.4g} µm)")
 
 
+def check_attraction_within_skin(cfg: PackingConfig, skin: float, derived: bool = False) -> None:
+    """Refuse an attraction range beyond the Verlet skin: attraction partners are found
+    among the listed pairs, which reach only ``skin`` beyond contact, so a farther partner
+    would silently be ignored. ``derived``: the skin is the run's default (0.3 × the median
+    drawn radius), named as such in the message."""
+    for index, stage in enumerate(cfg.protocol):
+        value = stage.params.attraction_range
+        if value is None or value <= skin:
+            continue
+        inherited = value == cfg.engine.attraction_range
+        key = ("packing.engine.attraction_range" if inherited
+               else f"packing.protocol[{index}].attraction_range")
+        source = ("packing.neighbour.skin: null, so 0.3 × the median drawn radius"
+                  if derived else "packing.neighbour.skin")
+        raise ConfigError(key, value, f"at most the Verlet skin ({source} = {skin:.4g} µm): "
+                          "attraction partners are found among the listed pairs, which reach "
+                          "only the skin beyond contact; raise packing.neighbour.skin or lower "
+                          "the range")
+
+
 def _check_feasible(cfg: PackingConfig, protocol_list) -> None:
     """Refuse packings that cannot meet the convergence criterion whatever the run does."""
     present = _present_per_stage(cfg)
+    if cfg.neighbour.skin is not None:
+        check_attraction_within_skin(cfg, cfg.neighbour.skin)
     _check_spheres_fit_box(cfg)
     _check_window_reachable(cfg, protocol_list, present)
     _check_room_for_spheres(cfg, protocol_list, present)

@@ -31,7 +31,7 @@ from pipeline_common import (
 
 from . import checkpoint as checkpoints
 from . import communication, insertion
-from .config import PackingConfig, check_box, load
+from .config import PackingConfig, check_attraction_within_skin, check_box, load
 from .io import Packing
 from .stage import Stage, diagnosis
 from .state import State, initial_state, resolve_skin, size_report, solid_fraction, volume_warnings
@@ -63,6 +63,8 @@ class _Run:
         self.state, self.reservoir = initial_state(cfg, self.rng)
         everything = np.concatenate([self.state.r, self.reservoir.r])
         self.skin = resolve_skin(cfg, everything)
+        if cfg.neighbour.skin is None:
+            check_attraction_within_skin(cfg, self.skin, derived=True)
         self.box = np.asarray(cfg.box, dtype=float)
         check_box(self.box, cfg.periodic, float(everything.max()), self.skin)
         if not self.is_root:

@@ -154,12 +154,30 @@ def test_walls_by_axis_name():
      "list of type names"),
     ({"protocol": [{"attach_to": {"sand": ["grains"]}}]}, "packing.protocol[0].attach_to.sand",
      "allowed keys"),
+    ({"neighbour": {"skin": 0.5}, "engine": {"attraction_range": 0.6}},
+     "packing.engine.attraction_range", "at most the Verlet skin (packing.neighbour.skin = 0.5"),
+    ({"neighbour": {"skin": 0.5}, "protocol": [{"name": "a"}, {"name": "b",
+                                                                "attraction_range": 2.0}]},
+     "packing.protocol[1].attraction_range", "raise packing.neighbour.skin"),
 ])
 def test_bad_config_names_key_value_and_allowed(changes, key, words):
     with pytest.raises(ConfigError) as err:
         PackingConfig.from_mapping(with_changes(**changes))
     assert err.value.key == key
     assert words in str(err.value)
+
+
+def test_attraction_up_to_the_skin_is_allowed_and_a_derived_skin_is_checked_at_the_start():
+    """A range equal to the skin passes; with the default skin (0.3 × the median drawn
+    radius, known once radii are drawn) the run refuses a longer range before any step."""
+    from packing import run
+    PackingConfig.from_mapping(with_changes(neighbour={"skin": 0.5},
+                                            engine={"attraction_range": 0.5}))
+    cfg = PackingConfig.from_mapping(with_changes(engine={"attraction_range": 5.0}))
+    with pytest.raises(ConfigError) as err:
+        run(cfg)
+    assert err.value.key == "packing.engine.attraction_range"
+    assert "packing.neighbour.skin: null, so 0.3 × the median drawn radius" in str(err.value)
 
 
 def test_load_study_file_and_section(tmp_path):
