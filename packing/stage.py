@@ -266,14 +266,24 @@ class Stage:
                              self.box, self.periodic, rows, ROOM_MARGIN, own, room, own_room)
         return own, room, own_room
 
-    def volume_deficit(self) -> tuple[np.ndarray, np.ndarray]:
+    def volume_deficit(self, drawn_always: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Per type, the solid volume (in r³) the radius aid took, Σ (r₀³ − r³), and the
-        drawn Σ r₀³ (collective)."""
+        drawn Σ r₀³ (collective).
+
+        The deficit sums only the spheres whose radius differs from r₀ (the others add
+        exactly 0, so the sum is the same to the bit); the drawn volume is summed only where
+        some type has a deficit, or if ``drawn_always`` (else zeros: a step then compensates
+        nothing). At 10⁵ spheres the two full sums of cubes took as long as a step's force
+        pass."""
         s, n_types = self.state, len(self.cfg.types)
-        sums = communication.total(self.comm, *np.bincount(s.typ, s.r0 ** 3 - s.r ** 3,
-                                                           minlength=n_types),
-                                   *np.bincount(s.typ, s.r0 ** 3, minlength=n_types))
-        return sums[:n_types], sums[n_types:]
+        changed = np.flatnonzero(s.r != s.r0)
+        deficit = communication.total(self.comm, *np.bincount(
+            s.typ[changed], s.r0[changed] ** 3 - s.r[changed] ** 3, minlength=n_types))
+        if not (drawn_always or np.any(deficit > 0)):
+            return deficit, np.zeros(n_types)
+        drawn = communication.total(self.comm, *np.bincount(s.typ, s.r0 ** 3,
+                                                            minlength=n_types))
+        return deficit, drawn
 
     def change_radii(self):
         """The radius aid of one step (:func:`packing._kernels.change_radii`): stuck spheres
@@ -285,7 +295,8 @@ class Stage:
         compensate = np.minimum(p.radius_rate, np.divide(
             np.maximum(deficit, 0.0), 3.0 * drawn, out=np.zeros_like(drawn), where=drawn > 0))
         moving = self.moving.view(bool)
-        growing = (compensate[s.typ] > 0) & (s.r < s.r0 * (1 + p.radius_bound))
+        growing = ((compensate[s.typ] > 0) & (s.r < s.r0 * (1 + p.radius_bound))
+                   if np.any(compensate > 0) else np.zeros(s.r.size, dtype=bool))
         # an own violation needs an overlap beyond σ_max: other spheres have none to track
         overlapping = ~s.converged & (s.max_sigma > self.sigma_max_t[s.typ])
         rows = np.flatnonzero(moving & (overlapping | growing))
@@ -312,7 +323,7 @@ class Stage:
         for regrow in (True, False):
             for _ in range(VOLUME_PASSES):
                 moving = self.moving.view(bool)
-                deficit, drawn = self.volume_deficit()
+                deficit, drawn = self.volume_deficit(drawn_always=True)
                 if regrow:
                     rows = np.flatnonzero(moving & (s.r < s.r0))
                     limit = s.r0[rows]
