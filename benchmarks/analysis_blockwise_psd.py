@@ -6,21 +6,25 @@
 A periodic n³ Boolean model of balls (r = 8 voxels, porosity 0.35, voxelized here) is
 analysed by ``analysis.blockwise.blockwise_psd`` in blocks of ``--block`` voxels, each run
 in a fresh process (kernels compiled on a small image first, outside the timing), the two
-trees alternating so that both see the same load. Prints JSON: per tree the wall and CPU
-seconds of each run, their medians and the mean local thickness (which must agree); also
-written to benchmarks/out/analysis_blockwise_psd_<n>.json.
+trees alternating so that both see the same load. Prints JSON: per tree ("this", and the
+baseline by its folder name) the wall and CPU seconds of each run, their medians and the
+mean local thickness (which must agree); also written to
+benchmarks/out/analysis_blockwise_psd_<n>.json.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+try:
+    from benchmarks.side_by_side import alternating_runs, trees_of
+except ImportError:  # run as a script from benchmarks/
+    from side_by_side import alternating_runs, trees_of
 
 RADIUS, POROSITY = 8.0, 0.35
 OUT = Path(__file__).resolve().parent / "out"
@@ -56,20 +60,15 @@ def main() -> None:
         return
     if not args.baseline:
         parser.error("--baseline: required (a checkout of the code to compare with)")
-    trees = {"this": Path(__file__).resolve().parents[1], "baseline": Path(args.baseline)}
-    runs = {name: [] for name in trees}
-    for _ in range(args.repeats):
-        for name, tree in trees.items():
-            done = subprocess.run([sys.executable, __file__, "--child", "--n", str(args.n),
-                                   "--block", str(args.block)], cwd=tree, check=True,
-                                  env=dict(os.environ, PYTHONPATH=str(tree)),
-                                  capture_output=True, text=True)
-            runs[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
+    trees = trees_of([args.baseline])
+    runs = alternating_runs(__file__, trees, ["--n", args.n, "--block", args.block],
+                            args.repeats)
     report = {"n": args.n, "block": args.block, "load_after": os.getloadavg(),
               **{name: {"runs": r, "median_wall_s": float(np.median([x["wall_s"] for x in r])),
                         "median_cpu_s": float(np.median([x["cpu_s"] for x in r]))}
                  for name, r in runs.items()}}
-    report["speedup_wall"] = report["baseline"]["median_wall_s"] / report["this"]["median_wall_s"]
+    baseline = Path(args.baseline).resolve().name
+    report["speedup_wall"] = report[baseline]["median_wall_s"] / report["this"]["median_wall_s"]
     print(json.dumps(report, indent=1))
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / f"analysis_blockwise_psd_{args.n}.json").write_text(json.dumps(report, indent=1))

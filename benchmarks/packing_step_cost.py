@@ -16,12 +16,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
+
+try:
+    from benchmarks.side_by_side import alternating_runs, trees_of
+except ImportError:  # run as a script from benchmarks/
+    from side_by_side import alternating_runs, trees_of
 
 
 def _run(n: int, steps: int) -> tuple[float, float]:
@@ -61,20 +63,8 @@ def main() -> None:
     if args.child:
         print(json.dumps(child(args.n, args.steps)))
         return
-    trees = {"this": Path(__file__).resolve().parents[1],
-             **{Path(b).name: Path(b).resolve() for b in args.baseline}}
-    runs = {name: [] for name in trees}
-    for _ in range(args.repeats):
-        for name, tree in trees.items():
-            script = tree / "benchmarks" / Path(__file__).name
-            if not script.exists():               # an older tree: run this script on it
-                script = Path(__file__).resolve()
-            env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree),
-                                                               str(tree / "benchmarks")]))
-            done = subprocess.run([sys.executable, str(script), "--child", "--n", str(args.n),
-                                   "--steps", str(args.steps)], cwd=tree, env=env, check=True,
-                                  capture_output=True, text=True)
-            runs[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
+    runs = alternating_runs(__file__, trees_of(args.baseline),
+                            ["--n", args.n, "--steps", args.steps], args.repeats)
     print(json.dumps({"n": args.n, "steps": args.steps, "load_after": os.getloadavg(),
                       **{name: {"runs": r,
                                 "median_s_per_step": float(np.median([x["s_per_step"]
