@@ -13,7 +13,6 @@ benchmarks/out/analysis_blockwise_psd_<n>.json.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import time
@@ -22,9 +21,9 @@ from pathlib import Path
 import numpy as np
 
 try:
-    from benchmarks.side_by_side import alternating_runs, trees_of
+    from benchmarks import side_by_side
 except ImportError:  # run as a script from benchmarks/
-    from side_by_side import alternating_runs, trees_of
+    import side_by_side
 
 RADIUS, POROSITY = 8.0, 0.35
 OUT = Path(__file__).resolve().parent / "out"
@@ -48,26 +47,22 @@ def run(n: int, block: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--baseline", help="a checkout of the other code (required)")
+    parser = side_by_side.parser(__doc__.splitlines()[0], repeats=3)
     parser.add_argument("--n", type=int, default=320)
     parser.add_argument("--block", type=int, default=128)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         print(json.dumps(run(args.n, args.block)))
         return
-    if not args.baseline:
-        parser.error("--baseline: required (a checkout of the code to compare with)")
-    trees = trees_of([args.baseline])
-    runs = alternating_runs(__file__, trees, ["--n", args.n, "--block", args.block],
-                            args.repeats)
+    if len(args.baseline) != 1:
+        parser.error("--baseline: one checkout of the code to compare with")
+    runs = side_by_side.alternating_runs(__file__, side_by_side.trees_of(args.baseline),
+                                         ["--n", args.n, "--block", args.block], args.repeats)
     report = {"n": args.n, "block": args.block, "load_after": os.getloadavg(),
               **{name: {"runs": r, "median_wall_s": float(np.median([x["wall_s"] for x in r])),
                         "median_cpu_s": float(np.median([x["cpu_s"] for x in r]))}
                  for name, r in runs.items()}}
-    baseline = Path(args.baseline).resolve().name
+    baseline = Path(args.baseline[0]).resolve().name
     report["speedup_wall"] = report[baseline]["median_wall_s"] / report["this"]["median_wall_s"]
     print(json.dumps(report, indent=1))
     OUT.mkdir(parents=True, exist_ok=True)

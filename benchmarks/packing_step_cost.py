@@ -13,7 +13,6 @@ their medians.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import time
@@ -21,9 +20,9 @@ import time
 import numpy as np
 
 try:
-    from benchmarks.side_by_side import alternating_runs, trees_of
+    from benchmarks import side_by_side
 except ImportError:  # run as a script from benchmarks/
-    from side_by_side import alternating_runs, trees_of
+    import side_by_side
 
 
 def _run(n: int, steps: int) -> tuple[float, float]:
@@ -53,18 +52,15 @@ def child(n: int, steps: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--baseline", nargs="*", default=[], help="checkouts of other code")
+    parser = side_by_side.parser(__doc__.splitlines()[0], repeats=2)
     parser.add_argument("--n", type=int, default=100000)
     parser.add_argument("--steps", type=int, default=400)
-    parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         print(json.dumps(child(args.n, args.steps)))
         return
-    runs = alternating_runs(__file__, trees_of(args.baseline),
-                            ["--n", args.n, "--steps", args.steps], args.repeats)
+    runs = side_by_side.alternating_runs(__file__, side_by_side.trees_of(args.baseline),
+                                         ["--n", args.n, "--steps", args.steps], args.repeats)
     print(json.dumps({"n": args.n, "steps": args.steps, "load_after": os.getloadavg(),
                       **{name: {"runs": r,
                                 "median_s_per_step": float(np.median([x["s_per_step"]

@@ -5,6 +5,7 @@ runs the child once per tree, in turn, so that all trees see the same machine lo
 """
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -12,6 +13,16 @@ import sys
 from pathlib import Path
 
 THIS_TREE = Path(__file__).resolve().parents[1]
+
+
+def parser(description: str, repeats: int) -> argparse.ArgumentParser:
+    """The options every side-by-side benchmark has: ``--baseline`` (checkouts of other
+    code), ``--repeats`` and the hidden ``--child`` (one run, in a fresh process)."""
+    options = argparse.ArgumentParser(description=description)
+    options.add_argument("--baseline", nargs="*", default=[], help="checkouts of other code")
+    options.add_argument("--repeats", type=int, default=repeats)
+    options.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    return options
 
 
 def trees_of(baselines) -> dict[str, Path]:
