@@ -56,13 +56,14 @@ def main() -> None:
         return
     if len(args.baseline) != 1:
         parser.error("--baseline: one checkout of the code to compare with")
-    runs = side_by_side.alternating_runs(__file__, side_by_side.trees_of(args.baseline),
-                                         ["--n", args.n, "--block", args.block], args.repeats)
+    trees = side_by_side.trees_of(args.baseline)
+    runs = side_by_side.alternating_runs(__file__, trees, ["--n", args.n, "--block", args.block],
+                                         args.repeats)
     report = {"n": args.n, "block": args.block, "load_after": os.getloadavg(),
               **{name: {"runs": r, "median_wall_s": float(np.median([x["wall_s"] for x in r])),
                         "median_cpu_s": float(np.median([x["cpu_s"] for x in r]))}
                  for name, r in runs.items()}}
-    baseline = Path(args.baseline[0]).resolve().name
+    baseline = list(trees)[1]
     report["speedup_wall"] = report[baseline]["median_wall_s"] / report["this"]["median_wall_s"]
     print(json.dumps(report, indent=1))
     OUT.mkdir(parents=True, exist_ok=True)

@@ -42,7 +42,7 @@ from voxelize import voxelize_to_file  # noqa: E402
 RADIUS, POROSITY = 8.0, 0.35
 
 
-def write_boolean_image(path, n, seed=11) -> dict:
+def voxelize_boolean_image(path, n, seed=11) -> dict:
     """Voxelize a periodic n³ Boolean model of balls (radius 8 voxels, Poisson centres) into
     ``path`` blockwise with :func:`voxelize.voxelize_to_file` (LZ4, no x-fastest view); the
     image is never whole in memory. Returns the porosity, the voxel pass's wall and CPU time
@@ -127,11 +127,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory(dir=args.tmp) as tmp:
         folder = Path(tmp)
         warm = folder / "warm_image.h5"
-        write_boolean_image(warm, 40)
+        voxelize_boolean_image(warm, 40)
         run_analysis(warm, folder, "warm", dict(section, blockwise=True, block=16))
         image = folder / "image.h5"
         start = time.perf_counter()
-        report["voxelize"] = write_boolean_image(image, args.n)
+        report["voxelize"] = voxelize_boolean_image(image, args.n)
         report["write_s"] = time.perf_counter() - start
         report["image_mib_on_disk"] = image.stat().st_size / 2**20
         report["blockwise"] = run_analysis(image, folder, "blockwise", section)
