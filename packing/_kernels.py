@@ -276,14 +276,17 @@ def _partner_forces(i, x, r, smax, ki, start, nbr, box, periodic, law, attractio
                     contact_tolerance, push):
     """Window forces of sphere i's listed partners on i.
 
-    Returns (fx, fy, fz, max σ over the partners (−inf if none), the smallest surface gap
-    minus ``contact_tolerance``·ℓ below ``attraction_range`` among the partners without a
-    force, and that partner (−1 if none)).
+    Returns (fx, fy, fz, max σ over the partners (−inf if none), max σ over the partners
+    at least as large as i (−inf if none), the smallest surface gap minus
+    ``contact_tolerance``·ℓ below ``attraction_range`` among the partners without a force,
+    and that partner (−1 if none)). Partners beyond the attraction reach are left out of
+    both maxima: their σ is below −``attraction_range``/ℓ.
     """
     fx = 0.0
     fy = 0.0
     fz = 0.0
     sig_max = -np.inf
+    sig_own = -np.inf
     best_gap = attraction_range
     best_j = -1
     for m in range(start[i], start[i + 1]):
@@ -299,6 +302,8 @@ def _partner_forces(i, x, r, smax, ki, start, nbr, box, periodic, law, attractio
         sig = (rsum - d) / ell
         if sig > sig_max:
             sig_max = sig
+        if r[j] >= r[i] and sig > sig_own:
+            sig_own = sig
         dmin = rsum - smax * ell
         if d < dmin:
             mag = _law_magnitude(law, dmin - d + push * (smax + contact_tolerance) * ell,
@@ -312,14 +317,14 @@ def _partner_forces(i, x, r, smax, ki, start, nbr, box, periodic, law, attractio
         elif d - rsum - contact_tolerance * ell < best_gap:
             best_gap = d - rsum - contact_tolerance * ell
             best_j = j
-    return fx, fy, fz, sig_max, best_gap, best_j
+    return fx, fy, fz, sig_max, sig_own, best_gap, best_j
 
 
 @njit(cache=True, inline="always")
 def _wall_forces(i, x, r, smax, ki, box, periodic, law, contact_tolerance, push, fx, fy, fz,
-                 sig_max):
-    """(fx, fy, fz, max σ) of sphere i with the walls (non-periodic axes, spheres of infinite
-    radius: ℓ = 2 r_i) added."""
+                 sig_max, sig_own):
+    """(fx, fy, fz, max σ, own max σ) of sphere i with the walls (non-periodic axes, spheres
+    of infinite radius: ℓ = 2 r_i) added."""
     for a in range(3):
         if periodic[a]:
             continue
@@ -328,8 +333,8 @@ def _wall_forces(i, x, r, smax, ki, box, periodic, law, contact_tolerance, push,
         for side in range(2):
             h = x[i, a] if side == 0 else box[a] - x[i, a]
             sig = (r[i] - h) / ell
-            if sig > sig_max:
-                sig_max = sig
+            sig_max = max(sig_max, sig)
+            sig_own = max(sig_own, sig)
             if h < dmin:
                 mag = _law_magnitude(
                     law, dmin - h + push * (smax + contact_tolerance) * ell, ki, ell)
@@ -341,7 +346,7 @@ def _wall_forces(i, x, r, smax, ki, box, periodic, law, contact_tolerance, push,
                     fy += mag
                 else:
                     fz += mag
-    return fx, fy, fz, sig_max
+    return fx, fy, fz, sig_max, sig_own
 
 
 @njit(cache=True, inline="always")
@@ -363,25 +368,27 @@ def _attraction(i, j, gap, x, r, smax, ki, box, periodic, law, contact_tolerance
 def _sphere_force(i, x, r, smax, ki, start, nbr, box, periodic, law, attraction_range,
                   contact_tolerance, push):
     """Force on sphere i from its partners and the walls, or, if it touches nobody, the pull
-    toward its nearest partner: (fx, fy, fz, max σ, touching).
+    toward its nearest partner: (fx, fy, fz, max σ, own max σ, touching).
 
     A plain (not inlined) kernel: :func:`forces` calls it per sphere from its parallel
     loop, where nested inlined helpers returning tuples are not reliably compiled."""
-    fx, fy, fz, sig_max, best_gap, best_j = _partner_forces(
+    fx, fy, fz, sig_max, sig_own, best_gap, best_j = _partner_forces(
         i, x, r, smax, ki, start, nbr, box, periodic, law, attraction_range,
         contact_tolerance, push)
-    fx, fy, fz, sig_max = _wall_forces(i, x, r, smax, ki, box, periodic, law,
-                                       contact_tolerance, push, fx, fy, fz, sig_max)
+    fx, fy, fz, sig_max, sig_own = _wall_forces(i, x, r, smax, ki, box, periodic, law,
+                                                contact_tolerance, push, fx, fy, fz, sig_max,
+                                                sig_own)
     touching = sig_max > -contact_tolerance
     if not touching and best_j >= 0:
         fx, fy, fz = _attraction(i, best_j, best_gap, x, r, smax, ki, box, periodic, law,
                                  contact_tolerance, push, fx, fy, fz)
-    return fx, fy, fz, sig_max, touching
+    return fx, fy, fz, sig_max, sig_own, touching
 
 
 @njit(cache=True, parallel=True)
 def forces(x, r, typ, sigma_max_t, k_t, require_contact_t, start, nbr, box, periodic, law,
-           attraction_range, contact_tolerance, push, f, max_sigma, converged, force_free):
+           attraction_range, contact_tolerance, push, f, max_sigma, own_sigma, converged,
+           force_free):
     """Window forces, overlaps and the convergence state of every sphere.
 
     For each pair, σ_ij = (r_i + r_j − d)/ℓ with ℓ = r_i + r_j − |r_i − r_j|. Sphere i is
@@ -391,7 +398,9 @@ def forces(x, r, typ, sigma_max_t, k_t, require_contact_t, start, nbr, box, peri
     ``push`` × the window width (σ_max + contact_tolerance)·ℓ, so that damped motion ends
     strictly inside the force-free window instead of creeping toward its edge. Walls
     (non-periodic axes) act like spheres of infinite radius (ℓ = 2 r_i). Writes ``f``
-    (N, 3), ``max_sigma`` (max over partners and walls, −inf if none), ``converged``
+    (N, 3), ``max_sigma`` (max over partners and walls, −inf if none), ``own_sigma`` (the
+    same over the walls and the partners at least as large as i: an overlap beyond σ_max
+    there is i's own violation, which the radius aid tracks), ``converged``
     (0 < max σ ≤ σ_max, the contact requirement waived for types with
     ``require_contact_t`` false) and ``force_free`` (no force at all).
 
@@ -411,13 +420,14 @@ def forces(x, r, typ, sigma_max_t, k_t, require_contact_t, start, nbr, box, peri
         for i in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
             ti = typ[i]
             smax = sigma_max_t[ti]
-            fx, fy, fz, sig_max, touching = _sphere_force(
+            fx, fy, fz, sig_max, sig_own, touching = _sphere_force(
                 i, x, r, smax, k_t[ti], start, nbr, box, periodic, law, attraction_range,
                 contact_tolerance, push)
             f[i, 0] = fx
             f[i, 1] = fy
             f[i, 2] = fz
             max_sigma[i] = sig_max
+            own_sigma[i] = sig_own
             converged[i] = (touching or not require_contact_t[ti]) and sig_max <= smax
             force_free[i] = fx == 0.0 and fy == 0.0 and fz == 0.0
             n_converged += 1 if converged[i] else 0
@@ -562,49 +572,40 @@ def _allowed_radius(d, r_j, s):
 
 
 @njit(cache=True, parallel=True)
-def radius_room(x, r, typ, sigma_max_t, start, nbr, box, periodic, rows, margin,
-                own_violation, room, own_room):
-    """What the radius aid needs of the spheres ``rows``: their own violation and their room.
+def radius_room(x, r, typ, sigma_max_t, start, nbr, box, periodic, rows, margin, room,
+                own_room):
+    """How far the spheres ``rows`` may grow (or must shrink), for the radius aid.
 
     For sphere i = ``rows[k]``, with s_ij = (1 − ``margin``)·min(σ_max(g_i), σ_max(g_j))
     (capped below 1/2; walls: σ_max(g_i)) the target overlap of a pair:
 
-    - ``own_violation[k]``: max(σ_ij − σ_max(g_i)) over the walls and the listed partners j
-      at least as large as i (a pair with a smaller partner is that partner's to resolve, at
-      less volume); −inf if there is none;
     - ``room[k]``: the largest radius of i at which every pair with a listed partner or a
       wall has σ_ij ≤ s_ij (i and its partners stay inside their windows); +inf if none;
     - ``own_room[k]``: the same over the walls and the partners at least as large as i only
-      (growing into smaller partners pushes them aside).
+      (growing into smaller partners pushes them aside; a pair with a smaller partner is
+      that partner's to resolve, at less volume).
     """
     for k in prange(rows.size):
         i = rows[k]
         smax_i = sigma_max_t[typ[i]]
-        own = -np.inf
         best = np.inf
         best_own = np.inf
         for m in range(start[i], start[i + 1]):
             j = nbr[m]
-            dx = _min_image(x[i, 0] - x[j, 0], box[0], periodic[0])
-            dy = _min_image(x[i, 1] - x[j, 1], box[1], periodic[1])
-            dz = _min_image(x[i, 2] - x[j, 2], box[2], periodic[2])
+            dx, dy, dz = _separation(x, i, j, box, periodic)
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            rsum = r[i] + r[j]
             s = min((1.0 - margin) * min(smax_i, sigma_max_t[typ[j]]), 0.49)
             allowed = _allowed_radius(d, r[j], s)
             best = min(best, allowed)
             if r[j] >= r[i]:
-                own = max(own, (rsum - d) / (rsum - abs(r[i] - r[j])) - smax_i)
                 best_own = min(best_own, allowed)
         s = min((1.0 - margin) * smax_i, 0.49)
         for a in range(3):
             if periodic[a]:
                 continue
             for h in (x[i, a], box[a] - x[i, a]):
-                own = max(own, (r[i] - h) / (2.0 * r[i]) - smax_i)
                 best = min(best, h / (1.0 - 2.0 * s))
                 best_own = min(best_own, h / (1.0 - 2.0 * s))
-        own_violation[k] = own
         room[k] = best
         own_room[k] = best_own
 
@@ -623,44 +624,51 @@ def relaxation_steps(omega2, damping, dt):
 
 
 @njit(cache=True, parallel=True)
-def change_radii(slot, own_violation, own_room, r, r0, typ, inv_mass, k_t, converged, moving,
-                 dt, damping, patience, relaxations, improvement, rate, bound, compensate_t,
-                 best_violation, stuck):
-    """The radius aid of one step: detect stuck spheres, shrink them, give volume back.
+def track_stuck(own_sigma, sigma_max_t, typ, converged, moving, r0, inv_mass, k_t, dt,
+                damping, patience, relaxations, improvement, best_violation, stuck,
+                shrinking):
+    """The radius aid's stuck detection, for one step.
 
-    A sphere's violation is its own overlap beyond σ_max (``own_violation``, from
-    :func:`radius_room`: pairs with smaller partners are theirs). ``stuck[i]`` counts the
-    steps since the violation last fell below (1 − ``improvement``) × its lowest value
-    ``best_violation[i]``; both reset when the sphere converges or has no violation of its
-    own. A sphere is stuck once the count reaches max(``patience``, ``relaxations`` × its
-    relaxation time in steps (:func:`relaxation_steps`, ω² = k·2r₀/m)), and stays stuck
-    until they reset. A stuck sphere shrinks by at most ``rate`` × r per step, not below its
-    room and (1 − ``bound``)·r₀. While its type lacks solid volume, a sphere without a
-    violation of its own grows within its ``own_room`` by at most ``compensate_t[type]`` × r
-    per step (the rate at which the type makes up the loss): a shrunk one back to r₀, the
-    others up to (1 + ``bound``)·r₀. ``slot[i]`` is the row of sphere i in
-    ``own_violation`` / ``own_room``, −1 if it has none (it keeps its radius).
+    A sphere's violation is its own overlap beyond σ_max, ``own_sigma`` − σ_max (from
+    :func:`forces`: pairs with smaller partners are theirs), 0 if it is converged.
+    ``stuck[i]`` counts the steps since the violation last fell below
+    (1 − ``improvement``) × its lowest value ``best_violation[i]``; both reset when the
+    sphere has no violation or does not move. A sphere is stuck once the count reaches
+    max(``patience``, ``relaxations`` × its relaxation time in steps
+    (:func:`relaxation_steps`, ω² = k·2r₀/m)), and stays stuck until they reset. Writes
+    ``shrinking``: violating and stuck (the spheres :func:`resize` shrinks).
     """
-    for i in prange(r.size):
-        k = slot[i]
-        if moving[i] == 0 or k < 0:
+    for i in prange(r0.size):
+        violation = 0.0 if converged[i] else own_sigma[i] - sigma_max_t[typ[i]]
+        if moving[i] == 0 or violation <= 0.0:
             best_violation[i] = np.inf
             stuck[i] = 0
+            shrinking[i] = False
             continue
-        violation = 0.0 if converged[i] else own_violation[k]
         omega2 = k_t[typ[i]] * 2.0 * r0[i] * inv_mass[i]
         wait = max(patience, relaxations * relaxation_steps(omega2, damping, dt))
-        if violation <= 0.0:
-            best_violation[i] = np.inf
-            stuck[i] = 0
-        elif stuck[i] < wait and violation < (1.0 - improvement) * best_violation[i]:
+        if stuck[i] < wait and violation < (1.0 - improvement) * best_violation[i]:
             best_violation[i] = violation
             stuck[i] = 0
         else:
             stuck[i] += 1
-        if violation > 0.0:
-            if stuck[i] >= wait:
-                r[i] = min(r[i], max(r[i] * (1.0 - rate), own_room[k], r0[i] * (1.0 - bound)))
+        shrinking[i] = stuck[i] >= wait
+
+
+@njit(cache=True, parallel=True)
+def resize(rows, own_room, shrinking, r, r0, typ, rate, bound, compensate_t):
+    """The radius aid's changes of one step, to the spheres ``rows`` (``own_room[k]``:
+    :func:`radius_room` of ``rows[k]``).
+
+    A ``shrinking`` sphere shrinks by at most ``rate`` × r, not below its room and
+    (1 − ``bound``)·r₀. Any other grows within its room by at most
+    ``compensate_t[type]`` × r (the rate at which its type makes up lost volume): a shrunk
+    one back to r₀, the others up to (1 + ``bound``)·r₀.
+    """
+    for k in prange(rows.size):
+        i = rows[k]
+        if shrinking[i]:
+            r[i] = min(r[i], max(r[i] * (1.0 - rate), own_room[k], r0[i] * (1.0 - bound)))
         elif own_room[k] > r[i] and compensate_t[typ[i]] > 0.0:
             limit = r0[i] if r[i] < r0[i] else r0[i] * (1.0 + bound)
             r[i] = max(r[i], min(r[i] * (1.0 + compensate_t[typ[i]]), own_room[k], limit))

@@ -39,6 +39,9 @@ STUCK_IMPROVEMENT = 0.01
 STUCK_RELAXATIONS = 3.0
 #: A changed radius leaves every pair at least this fraction of the window from its edge.
 ROOM_MARGIN = 0.1
+#: Steps between two compensation passes of the radius aid (each makes up to this many
+#: steps' worth of growth): the room pass over a compensating type then costs 1/this.
+COMPENSATE_EVERY = 10
 #: Passes of the kinematic volume return at a stage end (per kind: re-growth, compensation);
 #: it stops earlier once a pass adds less than VOLUME_TOLERANCE of the solid volume.
 VOLUME_PASSES = 30
@@ -193,27 +196,29 @@ class Stage:
         s, local = self.state, self.local
         n, n_local = s.r.size, local.x.shape[0]
         self.nlist = local.nlist
-        self.forces_out = (np.zeros((n_local, 3)), np.zeros(n_local),
+        self.forces_out = (np.zeros((n_local, 3)), np.zeros(n_local), np.zeros(n_local),
                            np.zeros(n_local, dtype=np.bool_), np.zeros(n_local, dtype=np.bool_))
-        for out, owned in zip(self.forces_out, (s.f, s.max_sigma, s.converged, s.force_free)):
-            out[:n] = owned
-        s.f, s.max_sigma, s.converged, s.force_free = (out[:n] for out in self.forces_out)
+        owned = (s.f, s.max_sigma, s.own_sigma, s.converged, s.force_free)
+        for out, values in zip(self.forces_out, owned):
+            out[:n] = values
+        s.f, s.max_sigma, s.own_sigma, s.converged, s.force_free = (
+            out[:n] for out in self.forces_out)
         s.x, s.r = local.x[:n], local.r[:n]
         self.needs_direction = np.zeros(n, dtype=np.bool_)
+        self.shrinking = np.zeros(n, dtype=np.bool_)
 
     def compute_forces(self):
         """Forces (window, walls, gravity), overlaps and convergence flags (with the stage's
         ``attach_to`` requirement) at the current positions; global totals (collective)."""
         s, p, nl, local = self.state, self.stage.params, self.nlist, self.local
-        f, max_sigma, converged, force_free = self.forces_out
         _kernels.forces(local.x, local.r, local.typ, self.sigma_max_t, self.k_t,
                         self.require_contact_t, nl.start, nl.nbr, self.box, self.periodic,
-                        self.law, self.attraction, p.contact_tolerance, p.window_push, f,
-                        max_sigma, converged, force_free)
+                        self.law, self.attraction, p.contact_tolerance, p.window_push,
+                        *self.forces_out)
         if self.has_attach:
             _kernels_stage.require_partner_types(
                 local.x, local.r, local.typ, nl.start, nl.nbr, self.box, self.periodic,
-                self.attach_t, p.contact_tolerance, converged)
+                self.attach_t, p.contact_tolerance, self.forces_out[3])
         if self.has_gravity:
             _kernels_stage.add_gravity(s.f, s.inv_mass, s.typ, self.gravity_t, self.gravity,
                                        s.force_free)
@@ -257,14 +262,14 @@ class Stage:
             s.frozen = (s.frozen | (s.streak >= p.freeze_after)) & s.force_free
             self.update_moving()
 
-    def radius_room(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Own violation, room and own room (:func:`packing._kernels.radius_room`) of the
-        owned spheres ``rows``."""
-        own, room, own_room = np.empty(rows.size), np.empty(rows.size), np.empty(rows.size)
+    def radius_room(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Room and own room (:func:`packing._kernels.radius_room`) of the owned spheres
+        ``rows``."""
+        room, own_room = np.empty(rows.size), np.empty(rows.size)
         local, nl = self.local, self.nlist
         _kernels.radius_room(local.x, local.r, local.typ, self.sigma_max_t, nl.start, nl.nbr,
-                             self.box, self.periodic, rows, ROOM_MARGIN, own, room, own_room)
-        return own, room, own_room
+                             self.box, self.periodic, rows, ROOM_MARGIN, room, own_room)
+        return room, own_room
 
     def volume_deficit(self, drawn_always: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Per type, the solid volume (in r³) the radius aid took, Σ (r₀³ − r³), and the
@@ -286,28 +291,34 @@ class Stage:
         return deficit, drawn
 
     def change_radii(self):
-        """The radius aid of one step (:func:`packing._kernels.change_radii`): stuck spheres
-        shrink; while a type lacks volume, its spheres with room grow (shrunk ones back to
-        r₀, the others up to the bound), together at most by the deficit per step."""
+        """The radius aid of one step: stuck spheres shrink
+        (:func:`packing._kernels.track_stuck`); every ``COMPENSATE_EVERY`` steps, while a
+        type lacks volume, its spheres without a violation of their own grow within their
+        room (shrunk ones back to r₀, the others up to the bound), together by at most the
+        deficit, each by at most ``COMPENSATE_EVERY`` steps' ``radius_rate``
+        (:func:`packing._kernels.resize`). The room pass runs only over the spheres that
+        change."""
         s, p = self.state, self.stage.params
-        deficit, drawn = self.volume_deficit()
-        # all of a type growing by (1 + c) would add about 3 c Σ r³: c ≤ deficit / (3 Σ r³)
-        compensate = np.minimum(p.radius_rate, np.divide(
-            np.maximum(deficit, 0.0), 3.0 * drawn, out=np.zeros_like(drawn), where=drawn > 0))
-        moving = self.moving.view(bool)
-        growing = ((compensate[s.typ] > 0) & (s.r < s.r0 * (1 + p.radius_bound))
-                   if np.any(compensate > 0) else np.zeros(s.r.size, dtype=bool))
-        # an own violation needs an overlap beyond σ_max: other spheres have none to track
-        overlapping = ~s.converged & (s.max_sigma > self.sigma_max_t[s.typ])
-        rows = np.flatnonzero(moving & (overlapping | growing))
-        own, _, own_room = self.radius_room(rows)
-        slot = np.full(s.r.size, -1, dtype=np.int64)
-        slot[rows] = np.arange(rows.size)
-        _kernels.change_radii(slot, own, own_room, s.r, s.r0, s.typ, s.inv_mass, self.k_t,
-                              s.converged, self.moving, self.dt, self.damping,
-                              p.radius_patience, STUCK_RELAXATIONS, STUCK_IMPROVEMENT,
-                              p.radius_rate, p.radius_bound, compensate, s.best_violation,
-                              s.stuck)
+        _kernels.track_stuck(s.own_sigma, self.sigma_max_t, s.typ, s.converged, self.moving,
+                             s.r0, s.inv_mass, self.k_t, self.dt, self.damping,
+                             p.radius_patience, STUCK_RELAXATIONS, STUCK_IMPROVEMENT,
+                             s.best_violation, s.stuck, self.shrinking)
+        compensate = np.zeros(len(self.cfg.types))
+        if (self.first_step + self.step) % COMPENSATE_EVERY == 0:
+            deficit, drawn = self.volume_deficit()
+            # all of a type growing by (1 + c) would add about 3 c Σ r³: c ≤ deficit / (3 Σ r³)
+            compensate = np.minimum(COMPENSATE_EVERY * p.radius_rate, np.divide(
+                np.maximum(deficit, 0.0), 3.0 * drawn, out=compensate, where=drawn > 0))
+        changing = self.shrinking
+        if np.any(compensate > 0):
+            violating = ~s.converged & (s.own_sigma > self.sigma_max_t[s.typ])
+            changing = changing | (self.moving.view(bool) & ~violating
+                                   & (compensate[s.typ] > 0)
+                                   & (s.r < s.r0 * (1 + p.radius_bound)))
+        rows = np.flatnonzero(changing)
+        if rows.size:
+            _kernels.resize(rows, self.radius_room(rows)[1], self.shrinking, s.r, s.r0, s.typ,
+                            p.radius_rate, p.radius_bound, compensate)
 
     def give_volume_back(self):
         """At the stage end, return to each type the solid volume the radius aid took
@@ -332,7 +343,7 @@ class Stage:
                                           & (s.r < s.r0 * (1 + bound)))
                     limit = s.r0[rows] * (1 + bound)
                 r, n = s.r[rows], s.r.size
-                room = self.radius_room(rows)[1]
+                room = self.radius_room(rows)[0]
                 limit = np.minimum(limit, self.nlist.r_build[:n][rows] + 0.45 * self.skin)
                 grown = np.clip(r + 0.5 * (room - r), r, np.maximum(limit, r))
                 # at most each type's deficit (convexity: a share of Δr adds no more)

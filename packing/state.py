@@ -33,6 +33,7 @@ class State:
     best_violation: np.ndarray
     f: np.ndarray
     max_sigma: np.ndarray
+    own_sigma: np.ndarray
     converged: np.ndarray
     force_free: np.ndarray
     search_dir: np.ndarray
@@ -99,7 +100,7 @@ def initial_state(cfg: PackingConfig, rng: np.random.Generator) -> tuple[State, 
                        inv_mass=1.0 / mass, frozen=np.zeros(n, dtype=bool),
                        streak=np.zeros(n, dtype=np.int64), stuck=np.zeros(n, dtype=np.int64),
                        best_violation=np.full(n, np.inf),
-                       f=np.zeros((n, 3)), max_sigma=np.zeros(n),
+                       f=np.zeros((n, 3)), max_sigma=np.zeros(n), own_sigma=np.zeros(n),
                        converged=np.zeros(n, dtype=bool), force_free=np.zeros(n, dtype=bool),
                        search_dir=np.zeros((n, 3)), ids=np.arange(n))
     return everything.take(present), everything.take(~present)

@@ -47,12 +47,12 @@ def gather_by_id(ids, *arrays):
 
 def serial_forces(x, r, typ, box, periodic, nlist):
     n = x.shape[0]
-    f, max_sigma = np.zeros((n, 3)), np.zeros(n)
+    f, max_sigma, own_sigma = np.zeros((n, 3)), np.zeros(n), np.zeros(n)
     converged, force_free = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
     n_conv, max_overlap = _kernels.forces(
         x, r, typ, naive.SIGMA_MAX, naive.STIFFNESS, naive.REQUIRE_CONTACT, nlist.start,
         nlist.nbr, box, periodic, 0, naive.ATTRACTION, naive.CONTACT_TOLERANCE, naive.PUSH, f,
-        max_sigma, converged, force_free)
+        max_sigma, own_sigma, converged, force_free)
     return f, max_sigma, converged, force_free, n_conv, max_overlap
 
 

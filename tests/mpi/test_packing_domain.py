@@ -184,10 +184,11 @@ def warm_cache():
     local = domain.localize(MPI.COMM_SELF, domain.balance(MPI.COMM_SELF, x, np.ones(r.size),
                                                           box), x, r, typ, box, periodic, 0.5)
     n = r.size
-    f, s, c, z = np.zeros((n, 3)), np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
+    f, s, o = np.zeros((n, 3)), np.zeros(n), np.zeros(n)
+    c, z = np.zeros(n, bool), np.zeros(n, bool)
     _kernels.forces(x, r, typ, naive.SIGMA_MAX, naive.STIFFNESS, naive.REQUIRE_CONTACT,
                     local.nlist.start, local.nlist.nbr, box, periodic, 0, 0.5, 0.0, 0.2, f, s,
-                    c, z)
+                    o, c, z)
     _kernels.kick_drift(x.copy(), np.zeros((n, 3)), f, np.ones(n), np.ones(n, np.uint8), 0.1,
                         1.0, 0.1, box, periodic, x, np.empty(n))
     local.nlist.needs_rebuild(np.zeros(n), r)

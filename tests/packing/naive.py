@@ -45,15 +45,16 @@ def overlap(x, r, i, j, box, periodic):
     return (r[i] + r[j] - d) / (r[i] + r[j] - abs(r[i] - r[j]))
 
 
-def max_overlaps(x, r, box, periodic, within=np.inf):
-    """max_j σ_ij per sphere over partners whose surface gap is below ``within`` (walls on
-    non-periodic axes count as infinite spheres); −inf if there is none."""
+def max_overlaps(x, r, box, periodic, within=np.inf, larger_only=False):
+    """max_j σ_ij per sphere over partners whose surface gap is below ``within`` (only those
+    at least as large as the sphere if ``larger_only``; walls on non-periodic axes count as
+    infinite spheres); −inf if there is none."""
     n = len(r)
     out = np.full(n, -np.inf)
     for i in range(n):
         for j in range(n):
             gap = np.linalg.norm(separation(x, i, j, box, periodic)) - r[i] - r[j]
-            if i != j and gap < within:
+            if i != j and gap < within and (r[j] >= r[i] or not larger_only):
                 out[i] = max(out[i], overlap(x, r, i, j, box, periodic))
         for a in range(3):
             if not periodic[a]:

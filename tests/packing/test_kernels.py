@@ -123,13 +123,13 @@ def run_forces(x, r, typ, smax, k, req, box, periodic, skin, law=0, attraction=N
                push=0.0):
     nl = neighbours.build(x, r, box, periodic, skin)
     n = len(r)
-    f, ms = np.zeros((n, 3)), np.zeros(n)
+    f, ms, own = np.zeros((n, 3)), np.zeros(n), np.zeros(n)
     conv, free = np.zeros(n, bool), np.zeros(n, bool)
     n_conv, max_overlap = _kernels.forces(
         x, r, typ, smax, k, req, nl.start, nl.nbr, box, periodic, law,
-        skin if attraction is None else attraction, 0.0, push, f, ms, conv, free)
+        skin if attraction is None else attraction, 0.0, push, f, ms, own, conv, free)
     assert n_conv == np.count_nonzero(conv) and max_overlap == max(ms.max(), 0.0)
-    return f, ms, conv, free
+    return f, ms, own, conv, free
 
 
 @pytest.mark.parametrize("law", [0, 1], ids=_kernels.FORCE_LAWS)
@@ -140,10 +140,15 @@ def test_forces_overlaps_convergence_match_brute_force(rng, law, ratio, walls):
     smax, k = np.array([0.05, 0.02]), np.array([1.0, 2.5])
     req = np.array([True, False])
     skin, push = 0.5, 0.2
-    f, ms, conv, free = run_forces(x, r, typ, smax, k, req, box, periodic, skin, law, push=push)
-    # max σ over the partners within the attraction range (−inf if none) and the walls
+    f, ms, own, conv, free = run_forces(x, r, typ, smax, k, req, box, periodic, skin, law,
+                                        push=push)
+    # max σ over the partners within the attraction range (−inf if none) and the walls; the
+    # same over the partners at least as large only
     np.testing.assert_allclose(ms, naive.max_overlaps(x, r, box, periodic, within=skin),
                                rtol=1e-12, atol=1e-12)
+    want_own = naive.max_overlaps(x, r, box, periodic, within=skin, larger_only=True)
+    np.testing.assert_allclose(own, want_own, rtol=1e-12, atol=1e-12)
+    assert np.any(own == ms) and (ratio == 1.0 or np.any(own < ms))  # equal radii: all own
     np.testing.assert_array_equal(conv, naive.converged(x, r, typ, smax, req, box, periodic))
     want = naive.window_forces(x, r, typ, smax, k, box, periodic, skin, push=push,
                                hertz=law == 1)
@@ -163,7 +168,8 @@ def test_window_analytic_two_spheres():
                              (2.9, 0.0), (2.99, 0.0),                      # in the window
                              (3.2, 3.0 * ell * 0.2)]:                       # attracted (+x)
         x = np.array([[50.0, 50, 50], [50.0 + d, 50, 50]])
-        f, ms, conv, _ = run_forces(x, r, typ, smax, k, np.array([True]), box, periodic, 0.5)
+        f, ms, _, conv, _ = run_forces(x, r, typ, smax, k, np.array([True]), box, periodic,
+                                       0.5)
         assert f[0, 0] == pytest.approx(expected_on_0)
         assert f[1, 0] == pytest.approx(-expected_on_0)
         assert ms[0] == pytest.approx((3.0 - d) / ell)
@@ -174,9 +180,10 @@ def test_wall_contact_counts_and_repels():
     box, periodic = np.array([50.0, 50, 50]), np.array([True, True, False])
     x = np.array([[10.0, 10, 0.5], [30.0, 30, 49.0]])
     r = np.array([1.0, 1.0])
-    f, ms, conv, _ = run_forces(x, r, np.zeros(2, np.int32), np.array([0.1]), np.array([1.0]),
-                                np.array([True]), box, periodic, 0.3)
+    f, ms, own, conv, _ = run_forces(x, r, np.zeros(2, np.int32), np.array([0.1]),
+                                     np.array([1.0]), np.array([True]), box, periodic, 0.3)
     assert f[0, 2] > 0 and ms[0] == pytest.approx(0.25) and not conv[0]
+    np.testing.assert_array_equal(own, ms)  # a wall is the sphere's own to resolve
     assert f[1, 2] == 0 and ms[1] == pytest.approx(0.0) and not conv[1]  # touching σ=0: no
 
 

@@ -26,20 +26,20 @@ def test_relaxation_steps_underdamped_and_overdamped():
 
 
 def run_aid(violations, r, inv_mass, steps, patience=10, rate=1e-3, bound=0.05):
-    """Apply the aid's kernel for ``steps`` steps to isolated rows whose own violation at
-    step t is ``violations(t)``; return the radii after each step."""
+    """Apply the aid's kernels for ``steps`` steps to isolated spheres whose own violation
+    at step t is ``violations(t)``; return the radii after each step."""
     n = r.size
-    r, r0 = r.copy(), r.copy()
-    best, stuck = np.full(n, np.inf), np.zeros(n, np.int64)
+    r, r0, typ = r.copy(), r.copy(), np.zeros(n, np.int32)
+    best, stuck, shrinking = np.full(n, np.inf), np.zeros(n, np.int64), np.zeros(n, bool)
     radii = []
     for t in range(steps):
-        own = violations(t)
+        own = violations(t)  # with σ_max = 0, the own overlap is the violation
         # room: what the violation leaves (shrink by the overlap beyond the window)
         room = r * (1 - own)
-        _kernels.change_radii(np.arange(n), own, room, r, r0, np.zeros(n, np.int32), inv_mass,
-                              np.array([1.0]), np.zeros(n, bool), np.ones(n, np.uint8), DT,
-                              DAMPING, patience, 3.0, 0.01, rate, bound, np.zeros(1), best,
-                              stuck)
+        _kernels.track_stuck(own, np.zeros(1), typ, np.zeros(n, bool), np.ones(n, np.uint8),
+                             r0, inv_mass, np.array([1.0]), DT, DAMPING, patience, 3.0, 0.01,
+                             best, stuck, shrinking)
+        _kernels.resize(np.arange(n), room, shrinking, r, r0, typ, rate, bound, np.zeros(1))
         radii.append(r.copy())
     return np.array(radii)
 
@@ -76,13 +76,9 @@ def test_shrink_stops_at_the_room_and_bound_and_regrowth_returns_to_r0():
     # type's rate): past r0 up to the bound (it compensates then), never past its room
     for room, lacking, expected in ((5.0, 1e-2, 2.1), (5.0, 0.0, 1.9), (1.95, 1e-2, 1.95)):
         r0, r = np.array([2.0]), np.array([1.9])
-        best, stuck = np.full(1, np.inf), np.zeros(1, np.int64)
         for _ in range(50):
-            _kernels.change_radii(np.zeros(1, np.int64), np.array([-0.1]), np.array([room]),
-                                  r, r0, np.zeros(1, np.int32), np.array([0.25]),
-                                  np.array([1.0]), np.ones(1, bool), np.ones(1, np.uint8), DT,
-                                  DAMPING, 10, 3.0, 0.01, 1e-2, 0.05, np.array([lacking]),
-                                  best, stuck)
+            _kernels.resize(np.zeros(1, np.int64), np.array([room]), np.zeros(1, bool), r, r0,
+                            np.zeros(1, np.int32), 1e-2, 0.05, np.array([lacking]))
         assert r[0] == expected
 
 
@@ -96,15 +92,11 @@ def test_radius_room_against_brute_force():
     sigma_max_t = np.array([0.05, 0.1])
     nl = packing.neighbours.build(x, r, box, periodic, 0.5)
     rows = np.arange(n)
-    own, room, own_room = (np.empty(n) for _ in range(3))
+    room, own_room = np.empty(n), np.empty(n)
     _kernels.radius_room(x, r, typ, sigma_max_t, nl.start, nl.nbr, box, periodic, rows, 0.1,
-                         own, room, own_room)
+                         room, own_room)
     for i in range(n):
         partners = nl.nbr[nl.start[i]:nl.start[i + 1]]
-        walls = [(r[i] - h) / (2 * r[i]) for a in range(3) if not periodic[a]
-                 for h in (x[i, a], box[a] - x[i, a])]
-        larger = [naive.overlap(x, r, i, j, box, periodic) for j in partners if r[j] >= r[i]]
-        assert own[i] == pytest.approx(max(larger + walls) - sigma_max_t[typ[i]])
         for limit, group in ((room[i], partners), (own_room[i], [j for j in partners
                                                                   if r[j] >= r[i]])):
             if limit == 0.0:  # i's centre inside a partner: no radius keeps that pair
