@@ -10,7 +10,9 @@ clock still runs out, the progress recorder stops the run and what it had record
 reported (``"termination": "wall_time"``). Every progress line also goes to
 ``--progress-log`` (JSON lines), so even a killed run leaves its converged fraction over
 time (``--plot IMAGE`` draws it). Prints JSON: steps, wall time, s per sphere-step, peak RSS,
-max overlap, solid fraction, rattlers, converged fraction over time. Usage::
+max overlap, solid fraction (nominal, and of the union of the spheres, overlaps counted
+once, after the timing), rattlers, converged fraction over time. ``--phi 0.8 --sigma-max
+0.1 0.1`` is the low-porosity case. Usage::
 
     NUMBA_NUM_THREADS=2 nohup python benchmarks/packing_million.py --minutes 38 \\
         > benchmarks/out/packing_million.json 2> benchmarks/out/packing_million.err &
@@ -24,6 +26,7 @@ from pathlib import Path
 
 import packing
 from packing_multiscale import config
+from voxelize.continuum import continuum_solid_fraction
 
 CAP = 0.1  # µm per step
 FIELD = re.compile(r"(\w+)=([-+0-9.eE]+|inf|nan)")
@@ -77,9 +80,10 @@ def plot_progress(log_path: Path, image: Path):
     fig.savefig(image)
 
 
-def million_config(n, phi, skin, max_steps, until="converged"):
-    return config(n, phi, max_steps, skin=skin, max_displacement=CAP / skin,
-                  attraction_range=1.0, until=until)
+def million_config(n, phi, skin, max_steps, until="converged", sigma_max=(0.05, 0.02),
+                   attraction_range=1.0):
+    return config(n, phi, max_steps, skin=skin, sigma_max=sigma_max,
+                  max_displacement=CAP / skin, attraction_range=attraction_range, until=until)
 
 
 def main():
@@ -87,6 +91,10 @@ def main():
     ap.add_argument("--n", type=int, default=1000000)
     ap.add_argument("--phi", type=float, default=0.55)
     ap.add_argument("--skin", type=float, default=1.0, help="µm")
+    ap.add_argument("--sigma-max", type=float, nargs=2, default=(0.05, 0.02),
+                    metavar=("GRAINS", "FINES"), help="largest overlap allowed per type")
+    ap.add_argument("--attraction-range", type=float, default=1.0,
+                    help="µm (the engine's default is the skin)")
     ap.add_argument("--minutes", type=float, default=30.0, help="wall-time budget")
     ap.add_argument("--calibrate", type=int, default=60, help="steps timed first")
     ap.add_argument("--step-allowance", type=float, default=3.0,
@@ -101,18 +109,21 @@ def main():
         return
     t0 = time.perf_counter()
     deadline = t0 + 60.0 * args.minutes
-    packing.run(million_config(12000, args.phi, args.skin, 2, "max_steps"))  # compile
+    model = {"sigma_max": tuple(args.sigma_max), "attraction_range": args.attraction_range}
+    packing.run(million_config(12000, args.phi, args.skin, 2, "max_steps", **model))  # compile
     t_cal = time.perf_counter()
-    packing.run(million_config(args.n, args.phi, args.skin, args.calibrate, "max_steps"))
+    packing.run(million_config(args.n, args.phi, args.skin, args.calibrate, "max_steps",
+                               **model))
     calibration = (time.perf_counter() - t_cal) / args.calibrate  # s per step, setup included
     max_steps = int((deadline - time.perf_counter()) / calibration * args.step_allowance)
     recorder = ProgressRecorder(args.progress_log, deadline, t0)
     t_run = time.perf_counter()
     out = {"benchmark": "packing_million", "n": args.n, "phi_initial": args.phi,
-           "skin_um": args.skin, "cap_um": CAP, "calibration_s_per_step": calibration,
+           "skin_um": args.skin, **model, "cap_um": CAP,
+           "calibration_s_per_step": calibration,
            "max_steps": max_steps}
     try:
-        p = packing.run(million_config(args.n, args.phi, args.skin, max_steps),
+        p = packing.run(million_config(args.n, args.phi, args.skin, max_steps, **model),
                         progress_stream=recorder, log_interval=args.log_interval)
     except WallTimeUp:
         last = recorder.records[-1]
@@ -132,6 +143,9 @@ def main():
             "converged_fraction_history": [[int(s), float(c)] for s, c in zip(
                 hist["step"][::stride], hist["converged_fraction"][::stride])]})
     wall = time.perf_counter() - t_run
+    if out["termination"] != "wall_time":  # overlaps counted once, outside the timing
+        union = continuum_solid_fraction(p.center, p.radius, p.box, periodic=True)
+        out.update({"union_solid_fraction": union.value, "union_error": union.error})
     out.update({"run_seconds": wall, "s_per_sphere_step": wall / (args.n * max(out["steps"], 1)),
                 "script_seconds": time.perf_counter() - t0,
                 "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20,

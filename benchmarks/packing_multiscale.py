@@ -23,17 +23,19 @@ GRAINS = Power(-3.0, 20.0, 100.0)
 FINES = Power(-3.0, 1.0, 5.0)
 
 
-def config(n, phi, max_steps, seed=1, grain_share=0.02, skin=1.0, **engine):
-    """The benchmark's packing config; ``engine`` keys override the engine defaults."""
+def config(n, phi, max_steps, seed=1, grain_share=0.02, skin=1.0, sigma_max=(0.05, 0.02),
+           **engine):
+    """The benchmark's packing config (``sigma_max``: of the grains and the fines);
+    ``engine`` keys override the engine defaults."""
     n_grains = int(round(grain_share * n))
     n_fines = n - n_grains
     volume = n_grains * GRAINS.mean_volume() + n_fines * FINES.mean_volume()
     side = (volume / phi) ** (1 / 3)
     return {"box": [side] * 3, "seed": seed,
             "types": {"grains": {"count": n_grains, "radius": GRAINS.to_dict(),
-                                 "sigma_max": 0.05, "mass": "linear"},
+                                 "sigma_max": sigma_max[0], "mass": "linear"},
                       "fines": {"count": n_fines, "radius": FINES.to_dict(),
-                                "sigma_max": 0.02}},
+                                "sigma_max": sigma_max[1]}},
             "neighbour": {"skin": skin},
             "engine": {"max_steps": max_steps, "radius_rate": 1e-4, "radius_bound": 0.05,
                        "history_every": 100, **engine}}
