@@ -81,7 +81,8 @@ def plot_progress(log_path: Path, image: Path):
 
 
 def million_config(n, phi, skin, max_steps, until="converged", sigma_max=(0.05, 0.02),
-                   attraction_range=1.0):
+                   attraction_range=None):
+    """The system at ``n`` spheres (``attraction_range`` None: the engine's, the skin)."""
     return config(n, phi, max_steps, skin=skin, sigma_max=sigma_max,
                   max_displacement=CAP / skin, attraction_range=attraction_range, until=until)
 
@@ -93,8 +94,8 @@ def main():
     ap.add_argument("--skin", type=float, default=1.0, help="µm")
     ap.add_argument("--sigma-max", type=float, nargs=2, default=(0.05, 0.02),
                     metavar=("GRAINS", "FINES"), help="largest overlap allowed per type")
-    ap.add_argument("--attraction-range", type=float, default=1.0,
-                    help="µm (the engine's default is the skin)")
+    ap.add_argument("--attraction-range", type=float,
+                    help="µm (default: the engine's, the skin)")
     ap.add_argument("--minutes", type=float, default=30.0, help="wall-time budget")
     ap.add_argument("--calibrate", type=int, default=60, help="steps timed first")
     ap.add_argument("--step-allowance", type=float, default=3.0,

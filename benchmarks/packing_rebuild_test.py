@@ -104,7 +104,7 @@ def on_step(stage):
         print(json.dumps(trace[-1]), file=sys.stderr, flush=True)
 
 
-cfg = million_config(a.n, 0.55, a.skin, a.max_steps)
+cfg = million_config(a.n, 0.55, a.skin, a.max_steps, attraction_range=1.0)  # as measured
 cfg["seed"] = a.seed
 t0 = time.perf_counter()
 p = packing.run(cfg, observe=on_step)
