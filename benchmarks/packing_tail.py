@@ -11,28 +11,29 @@ radius aid, grains. The last line gives the steps and wall seconds of the run.
 """
 import argparse
 import json
-import sys
 import time
 
 import numpy as np
 
 import packing
+from packing.stage import unconverged_counts
 from packing_million import million_config
 
 
 def tail_counts(stage) -> dict:
-    """The unconverged spheres of a running stage, by kind."""
+    """The unconverged spheres of a running stage, by kind (the diagnosis's counts,
+    :func:`packing.stage.unconverged_counts`, plus the radius aid's view of them)."""
     s = stage.state
+    counts = unconverged_counts(stage.comm, s, stage.sigma_max_t, stage.require_contact_t,
+                                stage.stage.params.contact_tolerance, len(stage.cfg.types))
     unconverged = ~s.converged
-    sigma_max = stage.sigma_max_t[s.typ]
-    overlapping = unconverged & (s.max_sigma > sigma_max)
-    return {"step": stage.first_step + stage.step, "unconverged": int(unconverged.sum()),
-            "overlapping": int(overlapping.sum()),
-            "own_violation": int((unconverged & (s.own_sigma > sigma_max)).sum()),
-            "isolated": int((unconverged & (s.max_sigma
-                                            <= -stage.stage.params.contact_tolerance)).sum()),
+    return {"step": stage.first_step + stage.step, "unconverged": int(counts[1].sum()),
+            "overlapping": int(counts[2].sum()),
+            "own_violation": int((unconverged
+                                  & (s.own_sigma > stage.sigma_max_t[s.typ])).sum()),
+            "isolated": int(counts[3].sum()),
             "shrinking": int((unconverged & stage.shrinking).sum()),
-            "grains": int((unconverged & (s.typ == 0)).sum())}
+            "grains": int(counts[1, 0])}
 
 
 def main() -> None:
@@ -58,4 +59,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

@@ -211,14 +211,15 @@ class Stage:
         """Forces (window, walls, gravity), overlaps and convergence flags (with the stage's
         ``attach_to`` requirement) at the current positions; global totals (collective)."""
         s, p, nl, local = self.state, self.stage.params, self.nlist, self.local
+        f, max_sigma, own_sigma, converged, force_free = self.forces_out
         _kernels.forces(local.x, local.r, local.typ, self.sigma_max_t, self.k_t,
                         self.require_contact_t, nl.start, nl.nbr, self.box, self.periodic,
-                        self.law, self.attraction, p.contact_tolerance, p.window_push,
-                        *self.forces_out)
+                        self.law, self.attraction, p.contact_tolerance, p.window_push, f,
+                        max_sigma, own_sigma, converged, force_free)
         if self.has_attach:
             _kernels_stage.require_partner_types(
                 local.x, local.r, local.typ, nl.start, nl.nbr, self.box, self.periodic,
-                self.attach_t, p.contact_tolerance, self.forces_out[3])
+                self.attach_t, p.contact_tolerance, converged)
         if self.has_gravity:
             _kernels_stage.add_gravity(s.f, s.inv_mass, s.typ, self.gravity_t, self.gravity,
                                        s.force_free)
