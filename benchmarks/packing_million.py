@@ -12,7 +12,10 @@ reported (``"termination": "wall_time"``). Every progress line also goes to
 time (``--plot IMAGE`` draws it). Prints JSON: steps, wall time, s per sphere-step, peak RSS,
 max overlap, solid fraction (nominal, and of the union of the spheres, overlaps counted
 once, after the timing), rattlers, converged fraction over time. ``--phi 0.8 --sigma-max
-0.1 0.1`` is the low-porosity case. Usage::
+0.1 0.1`` is the low-porosity case; ``--compact-to PHI`` makes it a protocol of two stages
+(the random start at ``--phi`` until converged, then a box compaction at ``--compact-rate``
+per step to the nominal solid fraction PHI, relaxed until converged), with the steps of
+each stage. Usage::
 
     NUMBA_NUM_THREADS=2 nohup python benchmarks/packing_million.py --minutes 38 \\
         > benchmarks/out/packing_million.json 2> benchmarks/out/packing_million.err &
@@ -81,10 +84,18 @@ def plot_progress(log_path: Path, image: Path):
 
 
 def million_config(n, phi, skin, max_steps, until="converged", sigma_max=(0.05, 0.02),
-                   attraction_range=None):
-    """The system at ``n`` spheres (``attraction_range`` None: the engine's, the skin)."""
-    return config(n, phi, max_steps, skin=skin, sigma_max=sigma_max,
-                  max_displacement=CAP / skin, attraction_range=attraction_range, until=until)
+                   attraction_range=None, window_push=None, compact_to=None, compact_rate=1e-4):
+    """The system at ``n`` spheres (``attraction_range``, ``window_push`` None: the
+    engine's); ``compact_to``: a second stage compacts the box to that nominal solid
+    fraction."""
+    engine = {key: value for key, value in (("attraction_range", attraction_range),
+                                            ("window_push", window_push)) if value is not None}
+    cfg = config(n, phi, max_steps, skin=skin, sigma_max=sigma_max,
+                 max_displacement=CAP / skin, until=until, **engine)
+    if compact_to is not None:
+        cfg["protocol"] = [{"name": "random_start"}, {"name": "compaction", "compaction": {
+            "mode": "box", "target_solid_fraction": compact_to, "rate": compact_rate}}]
+    return cfg
 
 
 def main():
@@ -96,6 +107,13 @@ def main():
                     metavar=("GRAINS", "FINES"), help="largest overlap allowed per type")
     ap.add_argument("--attraction-range", type=float,
                     help="µm (default: the engine's, the skin)")
+    ap.add_argument("--window-push", type=float,
+                    help="fraction of the window a violated pair is pushed into (default: "
+                         "the engine's)")
+    ap.add_argument("--compact-to", type=float,
+                    help="then compact the box to this nominal solid fraction (a second stage)")
+    ap.add_argument("--compact-rate", type=float, default=1e-4,
+                    help="relative box-edge change per step of --compact-to")
     ap.add_argument("--minutes", type=float, default=30.0, help="wall-time budget")
     ap.add_argument("--calibrate", type=int, default=60, help="steps timed first")
     ap.add_argument("--step-allowance", type=float, default=3.0,
@@ -110,7 +128,8 @@ def main():
         return
     t0 = time.perf_counter()
     deadline = t0 + 60.0 * args.minutes
-    model = {"sigma_max": tuple(args.sigma_max), "attraction_range": args.attraction_range}
+    model = {"sigma_max": tuple(args.sigma_max), "attraction_range": args.attraction_range,
+             "window_push": args.window_push}
     packing.run(million_config(12000, args.phi, args.skin, 2, "max_steps", **model))  # compile
     t_cal = time.perf_counter()
     packing.run(million_config(args.n, args.phi, args.skin, args.calibrate, "max_steps",
@@ -120,11 +139,14 @@ def main():
     recorder = ProgressRecorder(args.progress_log, deadline, t0)
     t_run = time.perf_counter()
     out = {"benchmark": "packing_million", "n": args.n, "phi_initial": args.phi,
-           "skin_um": args.skin, **model, "cap_um": CAP,
+           "skin_um": args.skin, **model, "compact_to": args.compact_to,
+           "compact_rate": args.compact_rate, "cap_um": CAP,
            "calibration_s_per_step": calibration,
            "max_steps": max_steps}
     try:
-        p = packing.run(million_config(args.n, args.phi, args.skin, max_steps, **model),
+        p = packing.run(million_config(args.n, args.phi, args.skin, max_steps,
+                                       compact_to=args.compact_to,
+                                       compact_rate=args.compact_rate, **model),
                         progress_stream=recorder, log_interval=args.log_interval)
     except WallTimeUp:
         last = recorder.records[-1]
@@ -132,15 +154,18 @@ def main():
                     "converged_fraction": last.get("converged"),
                     "max_overlap": last.get("max_overlap")})
     else:
-        info, stage = p.config["run"], p.config["run"]["stages"][0]
+        info, stage = p.config["run"], p.config["run"]["stages"][-1]
         hist = p.history[stage["name"]]
         stride = max(1, len(hist["step"]) // 40)
         out.update({
             "termination": stage["termination"], "converged": p.converged, "steps": p.steps,
             "converged_fraction": stage["converged_fraction"],
             "max_overlap": info["max_overlap"], "solid_fraction": info["solid_fraction"],
-            "rattlers": info["rattlers"], "rebuilds": stage["rebuilds"],
-            "grid_levels": stage["grid_levels"], "size_report": info["size_report"],
+            "rattlers": info["rattlers"], "size_report": info["size_report"],
+            "stages": [{key: s.get(key) for key in ("name", "steps", "termination",
+                                                     "solid_fraction", "rebuilds",
+                                                     "grid_levels")}
+                       for s in info["stages"]],
             "converged_fraction_history": [[int(s), float(c)] for s, c in zip(
                 hist["step"][::stride], hist["converged_fraction"][::stride])]})
     wall = time.perf_counter() - t_run

@@ -162,23 +162,27 @@ def largest_overlap_all_images(x, r, box):
     return max(0.0, worst)
 
 
-def our_config(radius, n, seed, sigma_max, max_steps, start_fraction=0.2, increment=0.04):
+def our_config(radius, n, seed, sigma_max, max_steps, start_fraction=0.2, increment=0.04,
+               rate=1e-3, stagnation_window=1500):
     """n spheres of the law at solid fraction ``start_fraction`` in a periodic cube,
-    compacted to the densest converged packing."""
+    compacted to the densest converged packing (radius growth at ``rate`` per step by
+    ``increment`` between converged states; a relaxation fails once its converged fraction
+    has not grown for ``stagnation_window`` steps)."""
     law = law_from_mapping("radius", radius)
     side = float((n * law.mean_volume() / start_fraction) ** (1 / 3))
     return {"box": [side] * 3, "seed": seed,
             "types": {"s": {"count": n, "radius": radius, "sigma_max": sigma_max}},
-            "engine": {"max_steps": max_steps, "stagnation_window": 1500},
+            "engine": {"max_steps": max_steps, "stagnation_window": stagnation_window},
             "protocol": [{"name": "densest", "compaction": {
-                "target_solid_fraction": "max", "rate": 1e-3, "increment": increment,
+                "target_solid_fraction": "max", "rate": rate, "increment": increment,
                 "refinements": 3}}]}
 
 
-def run_ours(radius, n, seed, sigma_max, max_steps, check_max_n, start_fraction=0.2,
-             increment=0.04, progress=False):
+def run_ours(radius, n, seed, sigma_max, max_steps, check_max_n, schedule, progress=False):
+    """Our densest packing of ``n`` radii of the law (``schedule``: the keyword arguments
+    of :func:`our_config` after ``max_steps``)."""
     t0 = time.perf_counter()
-    p = packing.run(our_config(radius, n, seed, sigma_max, max_steps, start_fraction, increment),
+    p = packing.run(our_config(radius, n, seed, sigma_max, max_steps, **schedule),
                     progress_stream=sys.stderr if progress else None, log_interval=60.0)
     seconds = time.perf_counter() - t0
     stage = p.config["run"]["stages"][-1]
@@ -215,6 +219,11 @@ def main():
                     help="our random start's nominal solid fraction")
     ap.add_argument("--increment", type=float, default=0.04,
                     help="our compaction step between converged states (relative)")
+    ap.add_argument("--rate", type=float, default=1e-3,
+                    help="our radius growth per step while compacting")
+    ap.add_argument("--stagnation-window", type=int, default=1500,
+                    help="steps without a gain of our converged fraction before a "
+                         "relaxation counts as failed")
     ap.add_argument("--progress", action="store_true",
                     help="our progress lines and converged states on stderr")
     ap.add_argument("--no-ours", action="store_true",
@@ -238,9 +247,11 @@ def main():
         if args.no_ours:
             radii = law_from_mapping("radius", radius).sample(np.random.default_rng(args.seed), n)
         else:
+            schedule = {"start_fraction": args.start_solid_fraction,
+                        "increment": args.increment, "rate": args.rate,
+                        "stagnation_window": args.stagnation_window}
             row["ours"], radii = run_ours(radius, n, args.seed, args.sigma_max, args.max_steps,
-                                          args.check_max_n, args.start_solid_fraction,
-                                          args.increment, args.progress)
+                                          args.check_max_n, schedule, args.progress)
         row["n"] = len(radii)
         row["farr_groot"] = farr_groot_rcp(radii)
         row["farr_groot_law"] = farr_groot_rcp(law_from_mapping("radius", radius))
@@ -249,7 +260,8 @@ def main():
         rows.append(row)
         print(json.dumps(row), flush=True)
     print(json.dumps({"benchmark": "packing_rcpgenerator", "peer": args.peer,
-                      "sigma_max": args.sigma_max, "uptime": os.getloadavg(), "rows": rows},
+                      "sigma_max": args.sigma_max, "rate": args.rate,
+                      "stagnation_window": args.stagnation_window, "uptime": os.getloadavg(), "rows": rows},
                      indent=1))
 
 

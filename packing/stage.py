@@ -112,6 +112,7 @@ class Stage:
         self.shift = np.empty(0)  # each owned sphere's displacement since the list build
         self.step, self.best, self.best_step, self.kinetic = 0, -1.0, 0, 0.0
         self.first_step = 0
+        self.relaxation_start = None  # run step the termination rule last (re)started at
         if self.compaction is not None and not self.densest:
             self.check_compaction_target()
 
@@ -398,6 +399,7 @@ class Stage:
             self.compacted = bool(factor > 1.0 - c.rate)
         if self.compacted:  # the termination rule starts now
             self.best, self.best_step = -1.0, self.step + 1
+            self.relaxation_start = self.first_step + self.step + 1
             log.info("stage %s reached solid fraction %.4f after %d steps", self.stage.name,
                      self.solid_fraction(), self.step + 1)
 
@@ -520,7 +522,8 @@ class Stage:
                                     len(self.cfg.types))
         densest = None if self.densest_fraction is None else (self.densest_fraction,
                                                               self.densest_step)
-        return diagnosis(self.cfg.type_names, counts, self.history, densest)
+        return diagnosis(self.cfg.type_names, counts, self.history, densest,
+                         since=self.relaxation_start)
 
     def run(self, first_step: int, resumed: bool = False) -> tuple[int, str]:
         """Integrate until the stage's termination rule; return (steps taken, reason).
@@ -577,7 +580,7 @@ class Stage:
     COUNTERS = ("step", "best", "best_step", "kinetic", "rebuilds", "n_converged",
                 "max_overlap", "dt", "damping", "compacted", "scale_since_build", "volume",
                 "target", "increment", "refinements_left", "densest_fraction", "densest_step",
-                "densest_box", "failure")
+                "densest_box", "failure", "relaxation_start")
 
     def counters(self) -> dict:
         """Everything besides the state, the list and the halo that :meth:`run` needs to go
@@ -629,7 +632,8 @@ def unconverged_counts(comm, state: State, sigma_max_t, require_contact_t,
 
 
 def diagnosis(type_names, counts: np.ndarray, history: dict,
-              densest: tuple[float, int] | None = None) -> tuple[str, dict]:
+              densest: tuple[float, int] | None = None,
+              since: int | None = None) -> tuple[str, dict]:
     """What an unconverged end left: a short text and the same as a mapping.
 
     Parameters
@@ -641,6 +645,9 @@ def diagnosis(type_names, counts: np.ndarray, history: dict,
         The stage's history (``step``, ``converged_fraction``).
     densest : (float, int), optional
         A ``max`` compaction's densest converged solid fraction and its step.
+    since : int, optional
+        The step the relaxation began at (a compaction reached its target): the best
+        converged fraction is that of the history from there on (default: all of it).
 
     Returns
     -------
@@ -667,10 +674,13 @@ def diagnosis(type_names, counts: np.ndarray, history: dict,
                   (other, "without a required partner")) if count]
         parts.append(f"{name} {int(unconverged[t])} of {int(total[t])} ({', '.join(kinds)})")
     fractions = np.asarray(history.get("converged_fraction", []), dtype=float)
+    steps = np.asarray(history.get("step", []), dtype=np.int64)
+    if since is not None:
+        fractions, steps = fractions[steps >= since], steps[steps >= since]
     best = int(np.argmax(fractions)) if fractions.size else None
     details = {"types": types,
                "best_converged_fraction": None if best is None else float(fractions[best]),
-               "best_converged_step": None if best is None else int(history["step"][best]),
+               "best_converged_step": None if best is None else int(steps[best]),
                "densest_solid_fraction": None if densest is None else float(densest[0]),
                "densest_step": None if densest is None else int(densest[1])}
     text = "unconverged: " + ("; ".join(parts) or "none")

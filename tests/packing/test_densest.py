@@ -63,8 +63,12 @@ def test_unconverged_end_is_diagnosed_with_what_failed():
     assert diagnosis["types"]["s"]["overlapping"] == over.sum() > 0
     assert diagnosis["types"]["s"]["unconverged"] == (~brute_force_converged(p)).sum()
     assert "s " in diagnosis["text"] and "overlapping" in diagnosis["text"]
-    fractions = p.history["dense"]["converged_fraction"]
-    assert diagnosis["best_converged_fraction"] == pytest.approx(max(fractions))
+    # the best of the relaxation at the target, not of the compaction that led to it
+    history = p.history["dense"]
+    relaxed = np.isclose(history["solid_fraction"], 0.75)
+    fractions = np.asarray(history["converged_fraction"])
+    assert diagnosis["best_converged_fraction"] == pytest.approx(fractions[relaxed].max())
+    assert fractions[relaxed].max() < fractions.max()
 
 
 def test_diagnosis_text_and_details():
@@ -78,6 +82,18 @@ def test_diagnosis_text_and_details():
     assert details["types"]["fines"] == {"unconverged": 12, "of": 4000, "overlapping": 9,
                                          "isolated": 2, "other": 1}
     assert details["best_converged_step"] == 10 and details["densest_solid_fraction"] == 0.61
+    # from the start of the last relaxation on only: the best of steps 20 and later
+    _, since = engine.diagnosis(["grains", "fines"], counts, history, (0.61, 20), since=15)
+    assert since["best_converged_fraction"] == 0.99 and since["best_converged_step"] == 20
+
+
+def test_a_failed_relaxation_reports_its_own_best_converged_fraction(densest):
+    # the stage converged before (fraction 1), the failed relaxation after it did not
+    failed = densest.config["run"]["stages"][0]["densest"]["failed"]
+    history = densest.history["dense"]
+    assert max(history["converged_fraction"]) == 1.0
+    assert failed["best_converged_fraction"] < 1.0
+    assert failed["best_converged_step"] > failed["densest_step"]
 
 
 @pytest.mark.parametrize("compaction, stage, key", [
