@@ -84,13 +84,15 @@ def plot_progress(log_path: Path, image: Path):
 
 
 def million_config(n, phi, skin, max_steps, until="converged", sigma_max=(0.05, 0.02),
-                   attraction_range=None, window_push=None, compact_to=None, compact_rate=1e-4):
+                   attraction_range=None, window_push=None, radius_rate=None, compact_to=None,
+                   compact_rate=1e-4, seed=1):
     """The system at ``n`` spheres (``attraction_range``, ``window_push`` None: the
-    engine's); ``compact_to``: a second stage compacts the box to that nominal solid
-    fraction."""
+    engine's; ``radius_rate`` None: the benchmark's 1e-4); ``compact_to``: a second stage
+    compacts the box to that nominal solid fraction."""
     engine = {key: value for key, value in (("attraction_range", attraction_range),
-                                            ("window_push", window_push)) if value is not None}
-    cfg = config(n, phi, max_steps, skin=skin, sigma_max=sigma_max,
+                                            ("window_push", window_push),
+                                            ("radius_rate", radius_rate)) if value is not None}
+    cfg = config(n, phi, max_steps, seed=seed, skin=skin, sigma_max=sigma_max,
                  max_displacement=CAP / skin, until=until, **engine)
     if compact_to is not None:
         cfg["protocol"] = [{"name": "random_start"}, {"name": "compaction", "compaction": {
@@ -102,6 +104,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=1000000)
     ap.add_argument("--phi", type=float, default=0.55)
+    ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--skin", type=float, default=1.0, help="µm")
     ap.add_argument("--sigma-max", type=float, nargs=2, default=(0.05, 0.02),
                     metavar=("GRAINS", "FINES"), help="largest overlap allowed per type")
@@ -110,6 +113,8 @@ def main():
     ap.add_argument("--window-push", type=float,
                     help="fraction of the window a violated pair is pushed into (default: "
                          "the engine's)")
+    ap.add_argument("--radius-rate", type=float,
+                    help="the radius aid's largest change per step (default 1e-4; 0: off)")
     ap.add_argument("--compact-to", type=float,
                     help="then compact the box to this nominal solid fraction (a second stage)")
     ap.add_argument("--compact-rate", type=float, default=1e-4,
@@ -129,7 +134,8 @@ def main():
     t0 = time.perf_counter()
     deadline = t0 + 60.0 * args.minutes
     model = {"sigma_max": tuple(args.sigma_max), "attraction_range": args.attraction_range,
-             "window_push": args.window_push}
+             "window_push": args.window_push, "radius_rate": args.radius_rate,
+             "seed": args.seed}
     packing.run(million_config(12000, args.phi, args.skin, 2, "max_steps", **model))  # compile
     t_cal = time.perf_counter()
     packing.run(million_config(args.n, args.phi, args.skin, args.calibrate, "max_steps",
