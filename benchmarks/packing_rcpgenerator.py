@@ -6,8 +6,9 @@ packing:
 - ours: ``compaction: {target_solid_fraction: max}`` (periodic box, radius growth from a
   loose start), reported as the nominal solid fraction Σ V_i / V_box, as the union solid
   fraction (overlaps counted once, :func:`voxelize.continuum_solid_fraction`), with the
-  brute-force check of the convergence criterion (``tests/packing/naive.py``) where N is
-  small enough (``--check-max-n``);
+  paper's convergence criterion checked independently of the packer (scipy's KD-tree, any
+  N; the brute force of ``tests/packing/naive.py`` where N is small enough,
+  ``--check-max-n``);
 - RCPGenerator (K. Desmond; the maintained ``rcpgenerator`` Python package with its C++
   core), jamming the same relative diameters (its ``custom`` distribution) in a periodic
   cube; its hard-sphere solid fraction, its union solid fraction, the largest overlap left
@@ -126,23 +127,32 @@ def run_peer(python: Path, radii, seed: int, threads: int, keep: Path | None = N
     return out
 
 
-def largest_relative_overlap(x, r, box):
-    """max over touching pairs of (r_i + r_j − d_ij) / (2 min(r_i, r_j)), periodic cube
-    (nearest images). Each sphere searches within its own diameter, which finds every pair
-    from its larger sphere (r_i + r_j ≤ 2 max(r_i, r_j)): ~8 φ N candidates, not the N²
-    that one search radius of 2 r_max gives a broad law."""
+def relative_overlaps(x, r, box):
+    """Each sphere's largest (r_i + r_j − d_ij) / (2 min(r_i, r_j)) over every other sphere,
+    periodic cube (nearest images, scipy's KD-tree: independent of the packer's neighbour
+    lists); −inf where no sphere is within the own diameter. Each sphere searches within
+    its own diameter, which finds every touching pair from its larger sphere
+    (r_i + r_j ≤ 2 max(r_i, r_j)): ~8 φ N candidates, not the N² that one search radius of
+    2 r_max gives a broad law."""
     x = np.mod(x, box)
     tree = cKDTree(x, boxsize=box)
     found = tree.query_ball_point(x, 2 * r, return_sorted=False)
     i = np.repeat(np.arange(r.size), [len(f) for f in found])
     j = np.concatenate([np.asarray(f, dtype=np.int64) for f in found])
     i, j = i[i != j], j[i != j]
-    if i.size == 0:
-        return 0.0
     dx = x[i] - x[j]
     dx -= box * np.round(dx / box)
-    depth = r[i] + r[j] - np.linalg.norm(dx, axis=1)
-    return float(max(0.0, np.max(depth / (2 * np.minimum(r[i], r[j])))))
+    sigma = (r[i] + r[j] - np.linalg.norm(dx, axis=1)) / (2 * np.minimum(r[i], r[j]))
+    out = np.full(r.size, -np.inf)
+    np.maximum.at(out, i, sigma)
+    np.maximum.at(out, j, sigma)
+    return out
+
+
+def largest_relative_overlap(x, r, box):
+    """max over touching pairs of (r_i + r_j − d_ij) / (2 min(r_i, r_j)), periodic cube
+    (nearest images), 0 without overlaps."""
+    return float(max(0.0, np.max(relative_overlaps(x, r, box), initial=0.0)))
 
 
 def largest_overlap_all_images(x, r, box):
@@ -178,9 +188,12 @@ def our_config(radius, n, seed, sigma_max, max_steps, start_fraction=0.2, increm
                 "refinements": 3}}]}
 
 
-def run_ours(radius, n, seed, sigma_max, max_steps, check_max_n, schedule, progress=False):
+def run_ours(radius, n, seed, sigma_max, max_steps, check_max_n, schedule, progress=False,
+             keep=None):
     """Our densest packing of ``n`` radii of the law (``schedule``: the keyword arguments
-    of :func:`our_config` after ``max_steps``)."""
+    of :func:`our_config` after ``max_steps``), checked by the paper's criterion from
+    scipy's KD-tree (any N) and by ``tests/packing/naive.py`` (N ≤ ``check_max_n``); kept
+    as ``ours_n{N}_seed{seed}.npz`` in ``keep`` if given."""
     t0 = time.perf_counter()
     p = packing.run(our_config(radius, n, seed, sigma_max, max_steps, **schedule),
                     progress_stream=sys.stderr if progress else None, log_interval=60.0)
@@ -194,6 +207,14 @@ def run_ours(radius, n, seed, sigma_max, max_steps, check_max_n, schedule, progr
            "solid_fraction": float(engine.solid_fraction(p.radius, p.box)),
            "union_solid_fraction": union.value, "union_error": union.error,
            "seconds": round(seconds, 1), "size_ratio": float(p.radius.max() / p.radius.min())}
+    sigma = relative_overlaps(p.center, p.radius, p.box)
+    ok = (sigma > 0) & (sigma <= p.sigma_max[p.type])
+    out["kdtree_converged_fraction"] = float(ok.mean())
+    out["kdtree_max_overlap"] = float(sigma.max())
+    if keep is not None:
+        keep.mkdir(parents=True, exist_ok=True)
+        np.savez(keep / f"ours_n{p.n}_seed{seed}.npz", center=p.center, radius=p.radius,
+                 box=p.box, steps=p.steps)
     if p.n <= check_max_n:
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
         from tests.packing import naive
@@ -232,7 +253,7 @@ def main():
     ap.add_argument("--check-max-n", type=int, default=1000,
                     help="brute-force convergence check up to this many spheres")
     ap.add_argument("--threads", type=int, default=1, help="RCPGenerator's OpenMP threads")
-    ap.add_argument("--keep", type=Path, help="folder to keep RCPGenerator's packings in (.npz)")
+    ap.add_argument("--keep", type=Path, help="folder to keep both packings in (.npz)")
     args = ap.parse_args()
     counts = args.n * len(args.laws) if len(args.n) == 1 else args.n
     if len(counts) != len(args.laws):
@@ -251,7 +272,8 @@ def main():
                         "increment": args.increment, "rate": args.rate,
                         "stagnation_window": args.stagnation_window}
             row["ours"], radii = run_ours(radius, n, args.seed, args.sigma_max, args.max_steps,
-                                          args.check_max_n, schedule, args.progress)
+                                          args.check_max_n, schedule, args.progress,
+                                          args.keep)
         row["n"] = len(radii)
         row["farr_groot"] = farr_groot_rcp(radii)
         row["farr_groot_law"] = farr_groot_rcp(law_from_mapping("radius", radius))
