@@ -162,29 +162,39 @@ def _wrap_index(i, n, periodic):
     return -1
 
 
-_STEP_LENGTH = np.sqrt(np.arange(4.0))   # |offset| of a neighbour, by its squared length
-
-
 @njit(cache=True)
 def _containment_thresholds(top):
     """``need[s, r2]``: the smallest squared radius of a neighbour at squared distance s
     (1, 2, 3) whose discrete ball contains the discrete ball of squared radius r2
     (``top + 1`` if none up to ``top``).
 
-    The ball of squared radius r2 holds the voxels x with |x - c|² <= r2 - 1, so it lies in
-    the closed ball of radius sqrt(r2 - 1); it is inside the ball of a centre at distance d
-    with squared radius r2' when sqrt(r2' - 1) >= sqrt(r2 - 1) + d (exact, sufficient),
-    which needs r2' > r2. The test holds for every r2' above the threshold.
+    The ball of squared radius r2 holds the offsets o with |o|² <= r2 - 1; it lies in the
+    ball of a neighbour at offset d with squared radius r2' exactly when
+    max_o |o - d|² <= r2' - 1. By the ball's symmetry the maximum over the offsets with
+    |o|² = n and absolute coordinates a <= b <= c is n + 2c + 1 for a face neighbour,
+    n + 2(b + c) + 2 for an edge one and n + 2(a + b + c) + 3 for a corner one; the
+    threshold is the largest of these over n <= r2 - 1, plus one (always above r2).
     """
-    reach_of = np.sqrt(np.maximum(np.arange(top + 1) - 1.0, 0.0))   # sqrt(r2 - 1) by r2
+    farthest = np.full((4, top + 1), -1, dtype=np.int64)
+    c = 0
+    while c * c <= top:
+        b = 0
+        while b <= c and b * b + c * c <= top:
+            a = 0
+            while a <= b and a * a + b * b + c * c <= top:
+                n = a * a + b * b + c * c
+                farthest[1, n] = max(farthest[1, n], n + 2 * c + 1)
+                farthest[2, n] = max(farthest[2, n], n + 2 * (b + c) + 2)
+                farthest[3, n] = max(farthest[3, n], n + 2 * (a + b + c) + 3)
+                a += 1
+            b += 1
+        c += 1
     need = np.full((4, top + 1), top + 1, dtype=np.int32)
     for s in range(1, 4):
-        other = 1
+        reach = -1
         for own in range(1, top + 1):
-            other = max(other, own + 1)
-            while other <= top and reach_of[other] < reach_of[own] + _STEP_LENGTH[s] - 1e-9:
-                other += 1
-            need[s, own] = other
+            reach = max(reach, farthest[s, own - 1])
+            need[s, own] = min(top + 1, max(own + 1, reach + 1))
     return need
 
 

@@ -96,3 +96,21 @@ def test_bad_inputs():
         pore_size_distribution(np.ones((4, 4, 4), bool))
     with pytest.raises(ValueError, match="bins"):
         pore_size_distribution(ball_image(3), bins=0)
+
+
+def test_ridge_containment_thresholds_are_exact():
+    """``need[s, r2]`` is the smallest squared radius r2' > r2 whose discrete ball, at a
+    neighbour offset of squared length s, holds the discrete ball of r2: checked by listing
+    the balls' offsets (a smaller threshold keeps balls that could be dropped, a larger one
+    drops balls that set a maximum)."""
+    from analysis._kernels_thickness import _containment_thresholds
+    top = 150
+    need = _containment_thresholds(top)
+    grid = np.stack(np.meshgrid(*[np.arange(-13, 14)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    norm = (grid**2).sum(1)
+    for s, offset in ((1, (1, 0, 0)), (2, (1, 1, 0)), (3, (1, 1, 1))):
+        shifted = ((grid - offset) ** 2).sum(1)
+        for r2 in range(1, top + 1):
+            farthest = shifted[norm <= r2 - 1].max()
+            expected = max(r2 + 1, farthest + 1)
+            assert need[s, r2] == (expected if expected <= top else top + 1), (s, r2)
