@@ -130,22 +130,33 @@ def run_peer(python: Path, radii, seed: int, threads: int, keep: Path | None = N
 def relative_overlaps(x, r, box):
     """Each sphere's largest (r_i + r_j − d_ij) / (2 min(r_i, r_j)) over every other sphere,
     periodic cube (nearest images, scipy's KD-tree: independent of the packer's neighbour
-    lists); −inf where no sphere is within the own diameter. Each sphere searches within
-    its own diameter, which finds every touching pair from its larger sphere
-    (r_i + r_j ≤ 2 max(r_i, r_j)): ~8 φ N candidates, not the N² that one search radius of
-    2 r_max gives a broad law."""
+    lists); −inf where no sphere is within reach.
+
+    The spheres are split into classes of radius (factors of 2); each sphere searches the
+    tree of every class of radii up to its own within r_i + that class's largest radius, so
+    every touching pair is found from its larger sphere and a grain of a broad law does not
+    list the many fines further away than their own size.
+    """
     x = np.mod(x, box)
-    tree = cKDTree(x, boxsize=box)
-    found = tree.query_ball_point(x, 2 * r, return_sorted=False)
-    i = np.repeat(np.arange(r.size), [len(f) for f in found])
-    j = np.concatenate([np.asarray(f, dtype=np.int64) for f in found])
-    i, j = i[i != j], j[i != j]
-    dx = x[i] - x[j]
-    dx -= box * np.round(dx / box)
-    sigma = (r[i] + r[j] - np.linalg.norm(dx, axis=1)) / (2 * np.minimum(r[i], r[j]))
+    size_class = np.floor(np.log2(r / r.min())).astype(np.int64)
+    members = [np.flatnonzero(size_class == c) for c in range(size_class.max() + 1)]
+    trees = [cKDTree(x[m], boxsize=box) if m.size else None for m in members]
     out = np.full(r.size, -np.inf)
-    np.maximum.at(out, i, sigma)
-    np.maximum.at(out, j, sigma)
+    for larger, own in enumerate(members):
+        for smaller in range(larger + 1):
+            other = members[smaller]
+            if own.size == 0 or other.size == 0:
+                continue
+            found = trees[smaller].query_ball_point(x[own], r[own] + r[other].max(),
+                                                    return_sorted=False)
+            i = np.repeat(own, [len(f) for f in found])
+            j = other[np.concatenate([np.asarray(f, dtype=np.int64) for f in found])]
+            i, j = i[i != j], j[i != j]
+            dx = x[i] - x[j]
+            dx -= box * np.round(dx / box)
+            sigma = (r[i] + r[j] - np.linalg.norm(dx, axis=1)) / (2 * np.minimum(r[i], r[j]))
+            np.maximum.at(out, i, sigma)
+            np.maximum.at(out, j, sigma)
     return out
 
 
