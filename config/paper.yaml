@@ -70,7 +70,7 @@ packing:
       until: converged
       max_steps: 150000          # at 10^6 spheres the unconverged ones halve every ~5800 steps
       stagnation_window: 5000    # (3045 left after 23 705 steps on 2 cores, docs/workflow.md):
-                                 # ~10^5 steps to the last; 50 000 would have stopped ~80 short
+                                 # ~10^5 steps to the last; 50 000 would have left ~100
 
 sweeps:
   seed: [1, 2, 3]                # three realisations of the same study
