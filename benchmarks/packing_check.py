@@ -5,7 +5,7 @@
 For each ``packing.h5`` (a finished run or a checkpoint, which has the same layout): per
 sphere type the spheres over their window (largest relative overlap above σ_max) and the
 isolated ones (touching nobody), from scipy's KD-tree
-(:func:`packing_rcpgenerator.relative_overlaps`), not from the packer's neighbour lists;
+(:func:`packing_rcpgenerator.criterion_by_kdtree`), not from the packer's neighbour lists;
 the nominal solid fraction and, unless ``--no-union``, the union solid fraction (overlaps
 counted once, :func:`voxelize.continuum_solid_fraction`). Periodic boxes only. One JSON
 line per file.
@@ -19,7 +19,8 @@ import numpy as np
 
 import packing
 from packing import engine
-from packing_rcpgenerator import relative_overlaps
+from packing_rcpgenerator import criterion_by_kdtree
+from pipeline_common import InputFileError
 from voxelize import continuum_solid_fraction
 
 
@@ -29,17 +30,15 @@ def check(path: Path, union: bool) -> dict:
     if not np.all(p.periodic):
         raise SystemExit(f"{path}: only periodic boxes are checked (periodic = {p.periodic})")
     t0 = time.perf_counter()
-    sigma = relative_overlaps(p.center, p.radius, p.box)
-    limit = np.asarray(p.sigma_max)[p.type]
-    names = list(p.config["types"])
+    sigma, ok = criterion_by_kdtree(p)
     types = {}
-    for t, name in enumerate(names):
+    for t, name in enumerate(p.config["types"]):
         own = p.type == t
         types[name] = {"count": int(own.sum()),
-                       "over_window": int((sigma[own] > limit[own]).sum()),
+                       "over_window": int((~ok[own] & (sigma[own] > 0)).sum()),
                        "isolated": int((sigma[own] <= 0).sum())}
     out = {"file": str(path), "steps": int(p.steps), "n": int(p.n),
-           "converged_fraction": float(np.mean((sigma > 0) & (sigma <= limit))),
+           "converged_fraction": float(ok.mean()),
            "max_overlap": float(sigma.max()), "types": types,
            "solid_fraction": float(engine.solid_fraction(p.radius, p.box)),
            "check_s": round(time.perf_counter() - t0, 1)}
@@ -55,7 +54,10 @@ def main() -> None:
     ap.add_argument("--no-union", action="store_true", help="skip the union solid fraction")
     args = ap.parse_args()
     for path in args.packings:
-        print(json.dumps(check(path, not args.no_union)), flush=True)
+        try:
+            print(json.dumps(check(path, not args.no_union)), flush=True)
+        except InputFileError as error:
+            raise SystemExit(f"packing_check: {error}") from None
 
 
 if __name__ == "__main__":

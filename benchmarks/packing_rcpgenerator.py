@@ -160,6 +160,14 @@ def relative_overlaps(x, r, box):
     return out
 
 
+def criterion_by_kdtree(p):
+    """The paper's criterion on a packing (periodic cube) from :func:`relative_overlaps`:
+    each sphere's largest relative overlap and whether it is converged
+    (0 < σ ≤ its type's σ_max)."""
+    sigma = relative_overlaps(p.center, p.radius, p.box)
+    return sigma, (sigma > 0) & (sigma <= np.asarray(p.sigma_max)[p.type])
+
+
 def largest_relative_overlap(x, r, box):
     """max over touching pairs of (r_i + r_j − d_ij) / (2 min(r_i, r_j)), periodic cube
     (nearest images), 0 without overlaps."""
@@ -218,8 +226,7 @@ def run_ours(radius, n, seed, sigma_max, max_steps, check_max_n, schedule, progr
            "solid_fraction": float(engine.solid_fraction(p.radius, p.box)),
            "union_solid_fraction": union.value, "union_error": union.error,
            "seconds": round(seconds, 1), "size_ratio": float(p.radius.max() / p.radius.min())}
-    sigma = relative_overlaps(p.center, p.radius, p.box)
-    ok = (sigma > 0) & (sigma <= p.sigma_max[p.type])
+    sigma, ok = criterion_by_kdtree(p)
     out["kdtree_converged_fraction"] = float(ok.mean())
     out["kdtree_max_overlap"] = float(sigma.max())
     if keep is not None:
