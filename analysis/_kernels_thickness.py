@@ -465,3 +465,97 @@ def paint_balls(shape, centres, radius_sq, scale, periodic, n_slabs):
                                periodic)
                 b = e
     return out
+
+
+@njit(cache=True, inline="always")
+def _first_unpainted(nxt, row, k):
+    """The first voxel at or after ``k`` of the row starting at ``row`` in the pointer
+    array ``nxt`` that is not painted yet (the row length if none), compressing the path
+    it followed."""
+    root = k
+    while nxt[row + root] != root:
+        root = nxt[row + root]
+    while k != root:
+        up = nxt[row + k]
+        nxt[row + k] = root
+        k = up
+    return root
+
+
+@njit(cache=True, inline="always")
+def _paint_unpainted(flat, nxt, out_row, row, a, b, value):
+    """Paint ``value`` on the voxels a..b (inclusive) of one row not painted yet."""
+    k = _first_unpainted(nxt, row, a)
+    while k <= b:
+        flat[out_row + k] = value
+        nxt[row + k] = k + 1
+        k = _first_unpainted(nxt, row, k + 1)
+
+
+@njit(cache=True, parallel=True)
+def paint_balls_descending(shape, centres, radius_sq, scale, periodic, n_slabs):
+    """:func:`paint_balls` by another route, for large balls: the balls in decreasing
+    radius, each voxel painted once by the first (largest) ball that reaches it.
+
+    Each row along z keeps a pointer per voxel to the next voxel that may be unpainted
+    (a union-find with path compression), so a ball costs about one lookup per row it
+    crosses, r² rather than the r³ voxels the maximum painting writes. Work is split in
+    slabs along x (each with its own pointers: 4 bytes per voxel). ``centres`` must be
+    sorted by decreasing radius, then in C order; runs of
+    centres along z with the same radius are painted together as in :func:`paint_balls`.
+    Same parameters and output as :func:`paint_balls`.
+    """
+    nx, ny, nz = shape
+    out = np.zeros(shape, dtype=np.float32)
+    flat = out.reshape(-1)
+    m = centres.shape[0]
+    top = 1
+    for b in range(m):
+        top = max(top, np.int64(radius_sq[b]))
+    isqrt = _isqrt_table(top)
+    for slab in prange(n_slabs):
+        x0 = slab * nx // n_slabs
+        x1 = (slab + 1) * nx // n_slabs
+        nxt = np.empty((x1 - x0) * ny * (nz + 1), dtype=np.int32)
+        for row in range((x1 - x0) * ny):
+            for k in range(nz + 1):
+                nxt[row * (nz + 1) + k] = k
+        n_shift = 1 if periodic[0] else 0
+        b = 0
+        while b < m:
+            e = b + 1
+            while (e < m and centres[e, 2] == centres[e - 1, 2] + 1
+                   and radius_sq[e] == radius_sq[b] and centres[e, 1] == centres[b, 1]
+                   and centres[e, 0] == centres[b, 0]):
+                e += 1
+            r2 = np.int64(radius_sq[b])
+            reach = isqrt[r2 - 1]
+            value = np.float32(np.sqrt(r2) * scale)
+            cy, cz, cz1 = np.int64(centres[b, 1]), np.int64(centres[b, 2]), np.int64(
+                centres[e - 1, 2])
+            for shift in range(-n_shift, n_shift + 1):
+                cx = np.int64(centres[b, 0]) + shift * nx
+                for i in range(max(cx - reach, x0), min(cx + reach, x1 - 1) + 1):
+                    rem_i = r2 - 1 - (i - cx) * (i - cx)
+                    reach_j = isqrt[rem_i]
+                    for dj in range(-reach_j, reach_j + 1):
+                        jj = _wrap_index(cy + dj, ny, periodic[1])
+                        if jj < 0:
+                            continue
+                        run = isqrt[rem_i - dj * dj]
+                        row = ((i - x0) * ny + jj) * (nz + 1)
+                        out_row = (i * ny + jj) * nz
+                        lo, hi = cz - run, cz1 + run
+                        if not periodic[2] or hi - lo + 1 >= nz:
+                            _paint_unpainted(flat, nxt, out_row, row, max(lo, 0),
+                                             min(hi, nz - 1), value)
+                        elif lo < 0:
+                            _paint_unpainted(flat, nxt, out_row, row, lo + nz, nz - 1, value)
+                            _paint_unpainted(flat, nxt, out_row, row, 0, hi, value)
+                        elif hi >= nz:
+                            _paint_unpainted(flat, nxt, out_row, row, lo, nz - 1, value)
+                            _paint_unpainted(flat, nxt, out_row, row, 0, hi - nz, value)
+                        else:
+                            _paint_unpainted(flat, nxt, out_row, row, lo, hi, value)
+            b = e
+    return out

@@ -39,6 +39,7 @@ import numpy as np
 from pipeline_common import (
     AtomicHDF5,
     CodeVersion,
+    ProgressLine,
     checked_dataset,
     code_version,
     deferred_interrupts,
@@ -48,6 +49,9 @@ from pipeline_common import (
 )
 
 BLOCKS_FORMAT = "analysis-blocks/1"
+
+#: Least seconds between two progress lines of a pass over blocks.
+PROGRESS_EVERY = 30.0
 
 
 def blocks_path(folder, measure) -> Path:
@@ -152,7 +156,8 @@ class MeasureCheckpoint:
         under MPI).
     comm : mpi4py communicator, optional
     progress : file-like or None
-        Where a resume, or a checkpoint that is not used, is said (rank 0).
+        Where a resume, a checkpoint that is not used, and each pass's progress over its
+        blocks (at most every :data:`PROGRESS_EVERY` s, with an ETA) are said (rank 0).
     fresh : bool
         Ignore a saved checkpoint (the first one written replaces it).
     """
@@ -177,9 +182,10 @@ class MeasureCheckpoint:
         self.saved, self.earlier = saved or {}, earlier
 
     @classmethod
-    def none(cls, measure, comm=None) -> MeasureCheckpoint:
-        """No checkpoints: the passes only share the blocks between the ranks."""
-        return cls(None, None, measure, comm=comm, progress=None)
+    def none(cls, measure, comm=None, progress=None) -> MeasureCheckpoint:
+        """No checkpoints: the passes only share the blocks between the ranks (and report
+        their progress on ``progress``)."""
+        return cls(None, None, measure, comm=comm, progress=progress)
 
     @property
     def enabled(self) -> bool:
@@ -286,10 +292,16 @@ class BlockPass:
         owner, comm, n = self.owner, self.owner.comm, len(self.items)
         size, rank = (1, 0) if comm is None else (comm.size, comm.rank)
         last = time.monotonic()
+        # blocks of this run: a resumed pass's rate and ETA leave out those it took up
+        line = ProgressLine(f"analysis[{owner.measure} {self.stage}]", total=n - self.done,
+                            unit="blocks", interval=PROGRESS_EVERY,
+                            stream=owner.progress if owner.writer else None)
+        resumed_at = self.done
         for first in range(self.done, n, size):
             if first + rank < n:
                 yield self.items[first + rank]
             done = min(first + size, n)
+            line.update(done - resumed_at, force=done == n, of_pass=f"{done}/{n}")
             if not owner.enabled or done == n:
                 continue
             due, signal = owner.agreed(time.monotonic() - last >= owner.interval)

@@ -879,7 +879,7 @@ class _SavedMeasures:
         :data:`RESUMABLE`, without an output, or with ``checkpoint_seconds: null``)."""
         interval = self.config.checkpoint_seconds
         if not self.enabled or name not in RESUMABLE or interval is None:
-            return MeasureCheckpoint.none(name, self.comm)
+            return MeasureCheckpoint.none(name, self.comm, self.progress)
         return MeasureCheckpoint(blocks_path(self.folder, name), self.key, name, interval,
                                  self.comm, self.progress, self.fresh)
 

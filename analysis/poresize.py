@@ -208,8 +208,8 @@ def squared_distance(pore, periodic) -> np.ndarray:
     return np.ascontiguousarray(dist_sq[core])
 
 
-def local_thickness(pore, voxel_size=1.0, periodic=False, distance=None, integer_radii=False
-                    ) -> np.ndarray:
+def local_thickness(pore, voxel_size=1.0, periodic=False, distance=None, integer_radii=False,
+                    painter="auto") -> np.ndarray:
     """Radius (µm) of the largest inscribed ball containing each pore voxel (0 in solid).
 
     Parameters
@@ -225,6 +225,9 @@ def local_thickness(pore, voxel_size=1.0, periodic=False, distance=None, integer
     integer_radii : bool
         Round each ball's radius down to whole voxels first, as PoreSpy 3.2's
         ``local_thickness`` (method 'bf') does; default False: the exact radii.
+    painter : str
+        How the ridge's balls are painted, the same output either way: ``"auto"`` (the
+        cheaper for their radii, :func:`painter_for`), ``"maximum"`` or ``"descending"``.
 
     Returns
     -------
@@ -233,17 +236,51 @@ def local_thickness(pore, voxel_size=1.0, periodic=False, distance=None, integer
     pore = as_mask(pore, "pore")
     h = check_voxel_size(voxel_size)
     periodic = as_periodic(periodic)
+    if painter not in PAINTERS:
+        raise ValueError(f"painter: got {painter!r}, expected one of {', '.join(PAINTERS)}")
     chunks = _kernels._n_chunks(pore.shape[0])
     if distance is None:
         dist_sq = _kernels_thickness.squared_radii_in_place(
             squared_distance(pore, periodic), bool(integer_radii), chunks)
     else:
         dist_sq = _kernels_thickness.squared_radii(distance, bool(integer_radii), chunks)
-    return thickness_from_squared_radii(dist_sq, h, periodic)
+    return thickness_from_squared_radii(dist_sq, h, periodic, painter)
 
 
-def thickness_from_squared_radii(dist_sq, voxel_size, periodic) -> np.ndarray:
+def distance_ridge(pore, periodic=False) -> tuple[np.ndarray, np.ndarray]:
+    """The balls :func:`local_thickness` paints: each pore voxel's largest inscribed ball
+    (exact radius) that no neighbour's ball contains.
+
+    Parameters
+    ----------
+    pore : ndarray of bool, shape (nx, ny, nz)
+        True in pore space.
+    periodic : bool or sequence of 3 bool
+
+    Returns
+    -------
+    centres : ndarray of int32, shape (m, 3)
+        Voxel indices, in C order.
+    radius_sq : ndarray of int32, shape (m,)
+        Squared radii (voxels²).
+    """
+    pore = as_mask(pore, "pore")
+    periodic = as_periodic(periodic)
+    chunks = _kernels._n_chunks(pore.shape[0])
+    dist_sq = _kernels_thickness.squared_radii_in_place(squared_distance(pore, periodic),
+                                                        False, chunks)
+    return _kernels_thickness.distance_ridge(dist_sq, periodic, chunks)
+
+
+#: The painters of :func:`local_thickness` (``auto``: :func:`painter_for` picks).
+PAINTERS = ("auto", "maximum", "descending")
+
+
+def thickness_from_squared_radii(dist_sq, voxel_size, periodic, painter="auto") -> np.ndarray:
     """Local thickness (float32, µm) from the squared ball radius of each voxel.
+
+    The ridge's balls are painted by ``painter`` (:data:`PAINTERS`; ``auto``: the one
+    :func:`painter_for` picks for their radii); both give the same output.
 
     Parameters
     ----------
@@ -253,11 +290,37 @@ def thickness_from_squared_radii(dist_sq, voxel_size, periodic) -> np.ndarray:
         h in µm.
     periodic : ndarray of bool, shape (3,)
         Balls wrap around periodic axes.
+    painter : str
     """
     chunks = _kernels._n_chunks(dist_sq.shape[0])
     centres, radius_sq = _kernels_thickness.distance_ridge(dist_sq, periodic, chunks)
-    return _kernels_thickness.paint_balls(dist_sq.shape, centres, radius_sq, voxel_size,
-                                          periodic, chunks)
+    if painter == "auto":
+        painter = painter_for(radius_sq, dist_sq.size)
+    if painter == "maximum":
+        return _kernels_thickness.paint_balls(dist_sq.shape, centres, radius_sq, voxel_size,
+                                              periodic, chunks)
+    order = np.lexsort((centres[:, 2], centres[:, 1], centres[:, 0], -radius_sq))
+    return _kernels_thickness.paint_balls_descending(
+        dist_sq.shape, np.ascontiguousarray(centres[order]),
+        np.ascontiguousarray(radius_sq[order]), voxel_size, periodic, chunks)
+
+
+#: A pointer lookup per ball row costs about this many voxel writes of the maximum painting
+#: (:func:`painter_for`; measured by ``benchmarks/analysis_thickness_painters.py``).
+ROW_COST = 40.0
+
+
+def painter_for(radius_sq, n_voxels) -> str:
+    """Which painter is cheaper for ridge balls of squared radii ``radius_sq`` on an image of
+    ``n_voxels``: ``"maximum"`` (:func:`analysis._kernels_thickness.paint_balls`, every
+    ball's voxels written, about Σ 4/3 π r³) or ``"descending"``
+    (:func:`analysis._kernels_thickness.paint_balls_descending`, a lookup per ball row,
+    about Σ π r², each costing :data:`ROW_COST` writes, plus the pointers of every voxel;
+    4 more bytes per voxel)."""
+    r2 = np.asarray(radius_sq, dtype=np.float64)
+    writes = float(np.sum(4.0 / 3.0 * np.pi * r2 ** 1.5))
+    lookups = float(np.sum(np.pi * r2)) + n_voxels / ROW_COST
+    return "descending" if writes > ROW_COST * lookups else "maximum"
 
 
 def pore_size_distribution(pore, voxel_size=1.0, periodic=False, bins=50

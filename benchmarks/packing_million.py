@@ -15,7 +15,7 @@ once, after the timing), rattlers, converged fraction over time. ``--phi 0.8 --s
 0.1 0.1`` is the low-porosity case; ``--compact-to PHI`` makes it a protocol of two stages
 (the random start at ``--phi`` until converged, then a box compaction at ``--compact-rate``
 per step to the nominal solid fraction PHI, relaxed until converged), with the steps of
-each stage. Usage::
+each stage; ``--output`` also writes the packing. Usage::
 
     NUMBA_NUM_THREADS=2 nohup python benchmarks/packing_million.py --minutes 38 \\
         > benchmarks/out/packing_million.json 2> benchmarks/out/packing_million.err &
@@ -127,6 +127,9 @@ def main():
     ap.add_argument("--progress-log", type=Path,
                     default=Path("benchmarks/out/packing_million_progress.jsonl"))
     ap.add_argument("--plot", type=Path, help="only plot --progress-log to this image")
+    ap.add_argument("--output", type=Path,
+                    help="also write the packing here (packing.h5) if it converged, after "
+                         "the timing")
     args = ap.parse_args()
     if args.plot:
         plot_progress(args.progress_log, args.plot)
@@ -170,7 +173,7 @@ def main():
             "rattlers": info["rattlers"], "size_report": info["size_report"],
             "stages": [{key: s.get(key) for key in ("name", "steps", "termination",
                                                      "solid_fraction", "rebuilds",
-                                                     "grid_levels")}
+                                                     "grid_levels", "radius_aid_steps")}
                        for s in info["stages"]],
             "converged_fraction_history": [[int(s), float(c)] for s, c in zip(
                 hist["step"][::stride], hist["converged_fraction"][::stride])]})
@@ -178,6 +181,10 @@ def main():
     if out["termination"] != "wall_time":  # overlaps counted once, outside the timing
         union = continuum_solid_fraction(p.center, p.radius, p.box, periodic=True)
         out.update({"union_solid_fraction": union.value, "union_error": union.error})
+        if args.output is not None:  # a packing for the next stages only if it converged
+            out["output"] = str(args.output) if p.converged else "not written: not converged"
+            if p.converged:
+                packing.write(p, args.output)
     out.update({"run_seconds": wall, "s_per_sphere_step": wall / (args.n * max(out["steps"], 1)),
                 "script_seconds": time.perf_counter() - t0,
                 "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20,

@@ -6,8 +6,8 @@ fraction 0.554 in a periodic box of ``--box`` µm; one stage until convergence. 
 mass rule (``--masses``: ``area`` m ∝ r², ``volume`` m ∝ r³, where grains are heavier and
 relax more slowly) and seed, the same config runs with the radius aid off
 (``radius_rate: 0``) and on (``radius_rate: 1e-4``, ``radius_bound: 0.05``, the paper's
-settings). Prints one JSON line per run (steps, termination, solid fraction, per type
-volume change, largest and mean radius change, KS distance to the law) and then a JSON
+settings). Prints one JSON line per run (steps, termination, solid fraction, steps the aid was open, per
+type volume change, largest and mean radius change, KS distance to the law) and then a JSON
 comparison per pair: solid volume kept (on / off), KS difference (on − off) and steps
 (on / off). ``--densest`` also runs a ``target_solid_fraction: max`` compaction of a
 small monodisperse-ish system (see :func:`densest_config`) and prints its outcome.
@@ -61,6 +61,7 @@ def outcome(p, seconds):
     stage = run["stages"][-1]
     return {"n": p.n, "steps": p.steps, "converged": p.converged,
             "termination": stage["termination"], "solid_fraction": run["solid_fraction"],
+            "radius_aid_steps": sum(s["radius_aid_steps"] for s in run["stages"]),
             "size_report": run["size_report"], "warnings": run["warnings"],
             "diagnosis": (run["diagnosis"] or {}).get("text"), "seconds": round(seconds, 1)}
 

@@ -20,7 +20,7 @@ from pipeline_common import InputFileError
 from . import communication
 from .config import PackingConfig
 from .io import read_checkpoint, write_checkpoint
-from .stage import HALO_ARRAYS, HISTORY_FIELDS, NLIST_ARRAYS
+from .stage import HALO_ARRAYS, HISTORY_FIELDS, NLIST_ARRAYS, Stage
 from .state import State
 
 log = logging.getLogger("packing")
@@ -85,6 +85,12 @@ def load(path, cfg: PackingConfig, n_ranks: int):
         raise InputFileError(path, "written by an older version of the packer: it lacks the "
                                    f"per-sphere {', '.join(missing)}; start afresh without "
                                    "--resume (the spheres it holds still read as a packing)")
+    missing = [name for name in Stage.COUNTERS if name not in (meta["runner"] or Stage.COUNTERS)]
+    if missing:
+        raise InputFileError(path, "written in the middle of a stage by an older version of "
+                                   f"the packer: it lacks the stage's {', '.join(missing)}; "
+                                   "start afresh without --resume (the spheres it holds "
+                                   "still read as a packing)")
     fingerprint = config_fingerprint(cfg)
     if meta.get("fingerprint") != fingerprint:
         raise InputFileError(path, f"checkpoint of a different config (fingerprint "

@@ -105,6 +105,9 @@ def _main(args) -> int:
             f"converged={result.converged}, max overlap {summary['max_overlap']:.4g}, "
             f"solid fraction {summary['solid_fraction']:.4f}, rattlers {summary['rattlers']}; "
             f"{sizes}{note}")
+    aid_steps = sum(stage.get("radius_aid_steps", 0) for stage in summary["stages"])
+    if aid_steps:
+        line += f"; radius aid open {aid_steps} of {result.steps} steps"
     line += "".join(f"; warning: {warning}" for warning in summary.get("warnings", []))
     logger.info(line)
     print(line, file=sys.stderr)

@@ -136,7 +136,7 @@ class _Run:
                 "name": runner.stage.name, "steps": taken, "termination": reason,
                 "dt": runner.dt, "damping": runner.damping, "displacement_cap": runner.cap,
                 "attraction_range": runner.attraction, "rebuilds": runner.rebuilds,
-                "grid_levels": runner.grid_levels(),
+                "radius_aid_steps": runner.aid_steps, "grid_levels": runner.grid_levels(),
                 "converged_fraction": runner.n_converged / runner.n_total,
                 "inserted": self.inserted, "box": self.box.tolist(),
                 "solid_fraction": runner.solid_fraction(),

@@ -57,11 +57,12 @@ class EngineParams:
         Freeze a sphere after this many consecutive converged steps (unfrozen when it feels
         a force again); 0 disables.
     radius_rate : float
-        Relative radius change per step for spheres unconverged for more than
-        ``radius_patience`` consecutive steps (grow if isolated, shrink if overlapping beyond
-        σ_max, e.g. a fine wedged between two grains); 0 disables.
+        Largest relative shrink per step of a stuck sphere (its own overlap beyond σ_max has
+        stopped decreasing, e.g. a fine wedged between two grains), while the stage's
+        converged fraction is stalled; its type gets the volume back. 0 disables.
     radius_patience : int
-        Steps a sphere must stay unconverged before its radius may change.
+        Least steps a sphere's own violation, and the stage's converged fraction, must have
+        stalled before a radius may shrink.
     radius_bound : float
         Maximal relative change of any radius from its drawn value.
     contact_tolerance : float

@@ -111,6 +111,9 @@ class Stage:
         self.scale_since_build = 1.0
         self.shift = np.empty(0)  # each owned sphere's displacement since the list build
         self.step, self.best, self.best_step, self.kinetic = 0, -1.0, 0, 0.0
+        # the radius aid's gate: the highest converged fraction of the relaxation so far,
+        # its step, and how many steps the aid has been open (the fraction stalled)
+        self.aid_best, self.aid_best_step, self.aid_steps = -1.0, 0, 0
         self.first_step = 0
         self.relaxation_start = None  # run step the termination rule last (re)started at
         if self.compaction is not None and not self.densest:
@@ -292,9 +295,23 @@ class Stage:
                                                             minlength=n_types))
         return deficit, drawn
 
+    def aid_open(self) -> bool:
+        """Whether stuck spheres may shrink this step: the stage has reached its compaction
+        target, some sphere is unconverged, and the converged fraction has not risen by more than
+        ``stagnation_tolerance`` for ``radius_patience`` steps (the same on every rank).
+        Until a stall the run follows the trajectory it would have without the aid."""
+        p = self.stage.params
+        if not self.compacted or self.n_converged == self.n_total:
+            return False
+        fraction = self.n_converged / self.n_total
+        if fraction > self.aid_best + p.stagnation_tolerance:
+            self.aid_best, self.aid_best_step = fraction, self.step
+        return self.step - self.aid_best_step >= p.radius_patience
+
     def change_radii(self):
-        """The radius aid of one step: stuck spheres shrink
-        (:func:`packing._kernels.track_stuck`); every ``COMPENSATE_EVERY`` steps, while a
+        """The radius aid of one step: every sphere's stuck count is kept up
+        (:func:`packing._kernels.track_stuck`), and while the stage is stalled
+        (:meth:`aid_open`) the stuck ones shrink; every ``COMPENSATE_EVERY`` steps, while a
         type lacks volume, its spheres without a violation of their own grow within their
         room (shrunk ones back to r₀, the others up to the bound), together by at most the
         deficit, each by at most ``COMPENSATE_EVERY`` steps' ``radius_rate``
@@ -305,6 +322,10 @@ class Stage:
                              s.r0, s.inv_mass, self.k_t, self.dt, self.damping,
                              p.radius_patience, STUCK_RELAXATIONS, STUCK_IMPROVEMENT,
                              s.best_violation, s.stuck, self.shrinking)
+        if self.aid_open():
+            self.aid_steps += 1
+        else:
+            self.shrinking[:] = False
         compensate = np.zeros(len(self.cfg.types))
         if (self.first_step + self.step) % COMPENSATE_EVERY == 0:
             deficit, drawn = self.volume_deficit()
@@ -397,8 +418,9 @@ class Stage:
                 self.scale_since_build *= factor
                 self.volume = float(np.prod(self.box))
             self.compacted = bool(factor > 1.0 - c.rate)
-        if self.compacted:  # the termination rule starts now
+        if self.compacted:  # the termination rule and the radius aid's gate start now
             self.best, self.best_step = -1.0, self.step + 1
+            self.aid_best, self.aid_best_step = -1.0, self.step + 1
             self.relaxation_start = self.first_step + self.step + 1
             log.info("stage %s reached solid fraction %.4f after %d steps", self.stage.name,
                      self.solid_fraction(), self.step + 1)
@@ -580,7 +602,8 @@ class Stage:
     COUNTERS = ("step", "best", "best_step", "kinetic", "rebuilds", "n_converged",
                 "max_overlap", "dt", "damping", "compacted", "scale_since_build", "volume",
                 "target", "increment", "refinements_left", "densest_fraction", "densest_step",
-                "densest_box", "failure", "relaxation_start")
+                "densest_box", "failure", "relaxation_start", "aid_best", "aid_best_step",
+                "aid_steps")
 
     def counters(self) -> dict:
         """Everything besides the state, the list and the halo that :meth:`run` needs to go

@@ -59,3 +59,11 @@ def small_random(rng):
     from scipy import ndimage
     field = ndimage.uniform_filter(rng.random((9, 10, 11)), 2, mode="wrap")
     return field > np.median(field)
+
+
+@pytest.fixture(params=["maximum", "descending"])
+def painter(request, monkeypatch):
+    """Each of the two painters of the local thickness's balls, whatever their radii."""
+    from analysis import poresize
+    monkeypatch.setattr(poresize, "painter_for", lambda radius_sq, n_voxels: request.param)
+    return request.param

@@ -148,7 +148,7 @@ def _pair_mean(pore, axis, lag, periodic):
 
 @pytest.mark.parametrize("periodic", PERIODIC)
 @pytest.mark.parametrize("block", [5, (4, 9, 6), 64])
-def test_psd_equals_in_memory(labels, periodic, block):
+def test_psd_equals_in_memory(labels, periodic, block, painter):
     pore = labels == 0
     source = ArraySource(labels, H, periodic)
     got = bw.blockwise_psd(source, block, periodic, bins=17,

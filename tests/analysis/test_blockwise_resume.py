@@ -105,6 +105,10 @@ def test_a_killed_measure_resumes_after_its_checkpointed_blocks(tmp_path, refere
     assert done > 0
     assert "blocks (from the checkpoint)" in stream.getvalue()
     assert f"pass after {done} of " in stream.getvalue()
+    if measure != "psd":  # the pass's last progress line counts the blocks of this run
+        n = len(starts)
+        assert f"analysis[{measure} blocks]: {n - done}/{n - done}, " in stream.getvalue()
+        assert f"ETA 0 s, of_pass={n}/{n}" in stream.getvalue()
     assert f"measure={measure}, block={BLOCK}, reused=0, resumed_blocks=" in stream.getvalue()
     assert not blocks_path(partial_folder(output), measure).exists()   # the measure is saved
     assert (partial_folder(output) / f"{measure}.h5").exists()

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from analysis import distance_transform, local_thickness, pore_size_distribution
+from analysis import distance_transform, local_thickness, pore_size_distribution, poresize
 
 from . import naive
 from .conftest import ball_image, boolean_model
@@ -46,7 +46,7 @@ def test_distance_transform_is_the_edt_packages_output(rng):
 
 @pytest.mark.parametrize("periodic", PERIODIC_CASES)
 @pytest.mark.parametrize("integer_radii", [False, True])
-def test_local_thickness_is_the_brute_force_bit_for_bit(rng, periodic, integer_radii):
+def test_local_thickness_is_the_brute_force_bit_for_bit(rng, periodic, integer_radii, painter):
     for pore in small_images(rng):
         got = local_thickness(pore, 0.25, periodic, integer_radii=integer_radii)
         expected = 0.25 * naive.local_thickness(pore, periodic, integer_radii)
@@ -54,7 +54,7 @@ def test_local_thickness_is_the_brute_force_bit_for_bit(rng, periodic, integer_r
 
 
 @pytest.mark.parametrize("integer_radii", [False, True])
-def test_local_thickness_of_a_boolean_model_is_the_union_of_dilations(integer_radii):
+def test_local_thickness_of_a_boolean_model_is_the_union_of_dilations(integer_radii, painter):
     """A 44 x 48 x 36 cut of a Boolean model (radii up to ~9 voxels), against each
     radius's centres dilated by its ball (scipy), distances from scipy's transform."""
     from scipy import ndimage
@@ -96,6 +96,9 @@ def test_bad_inputs():
         pore_size_distribution(np.ones((4, 4, 4), bool))
     with pytest.raises(ValueError, match="bins"):
         pore_size_distribution(ball_image(3), bins=0)
+    with pytest.raises(ValueError, match="painter: got 'fast', expected one of auto, maximum, "
+                                         "descending"):
+        local_thickness(ball_image(3), painter="fast")
 
 
 def test_ridge_containment_thresholds_are_exact():
@@ -114,3 +117,28 @@ def test_ridge_containment_thresholds_are_exact():
             farthest = shifted[norm <= r2 - 1].max()
             expected = max(r2 + 1, farthest + 1)
             assert need[s, r2] == (expected if expected <= top else top + 1), (s, r2)
+
+
+def test_painter_for_picks_pointers_for_large_balls_only():
+    """The maximum painting writes about r³ voxels per ball, the descending one looks up
+    about r² rows: small ridge balls get the first, balls of tens of voxels the second."""
+    n_voxels = 256 ** 3
+    assert poresize.painter_for(np.full(10 ** 6, 8 ** 2), n_voxels) == "maximum"
+    assert poresize.painter_for(np.full(10 ** 6, 60 ** 2), n_voxels) == "descending"
+    # a few large balls among many small ones do not pay for the pointers
+    few_large = np.concatenate([np.full(10 ** 6, 4), np.full(10, 60 ** 2)])
+    assert poresize.painter_for(few_large, n_voxels) == "maximum"
+
+
+def test_distance_ridge_alone_paints_the_local_thickness(rng):
+    """The ridge's balls are inscribed balls (radius² the squared distance at the centre),
+    fewer than the pore voxels, and dilated alone (scipy) they give the local thickness."""
+    for pore in small_images(rng):
+        centres, radius_sq = poresize.distance_ridge(pore)
+        dist = naive.distance_to_solid(pore, np.zeros(3, bool))
+        assert np.array_equal(radius_sq, np.rint(dist[tuple(centres.T)] ** 2))
+        assert 0 < radius_sq.size < np.count_nonzero(pore)
+        at_ridge = np.zeros(pore.shape, int)
+        at_ridge[tuple(centres.T)] = radius_sq
+        assert np.array_equal(local_thickness(pore),
+                              naive.local_thickness_by_dilation(at_ridge).astype(np.float32))

@@ -139,6 +139,23 @@ def test_resume_refuses_a_checkpoint_of_an_older_packer_naming_what_it_lacks(eve
         packing.run(small_clogging(), resume=old)
 
 
+def test_resume_refuses_a_mid_stage_checkpoint_without_the_radius_aids_gate(
+        every_checkpoint, tmp_path):
+    _, copies = every_checkpoint
+    mid_stage = next(path for path, _, step in copies if step is not None)
+    old = tmp_path / "old.h5"
+    shutil.copy(mid_stage, old)
+    with h5py.File(old, "r+") as f:  # as the packer wrote it before the aid waited for a stall
+        meta = json.loads(f["checkpoint"].attrs["meta"])
+        for name in ("aid_best", "aid_best_step", "aid_steps"):
+            del meta["runner"][name]
+        f["checkpoint"].attrs["meta"] = json.dumps(meta)
+    with pytest.raises(InputFileError, match=r"old\.h5: written in the middle of a stage by "
+                                             r"an older version of the packer: it lacks the "
+                                             r"stage's aid_best, aid_best_step, aid_steps"):
+        packing.run(small_clogging(), resume=old)
+
+
 def test_resume_during_gravity_and_box_compaction(tmp_path, monkeypatch):
     """Counters of the other stage kinds (box, affine shift, settle) survive a resume."""
     cfg = settle_then_squeeze()

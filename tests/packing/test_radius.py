@@ -112,8 +112,9 @@ def test_radius_room_against_brute_force():
             assert max(excess) == pytest.approx(0.0, abs=1e-9)  # at the target, none beyond
 
 
-def two_types(rate, mass, solid_fraction, seed=5):
-    """Grains and fines packed from a dense random start, where some get wedged."""
+def two_types(rate, mass, solid_fraction, seed=5, patience=20):
+    """Grains and fines packed from a dense random start, where some get wedged; the
+    converged fraction stalls for 20 steps at times, which opens the aid."""
     return {"box": [22, 22, 22], "seed": seed, "solid_fraction": solid_fraction,
             "types": {"grains": {"fraction": 0.04, "mass": mass, "sigma_max": 0.04,
                                  "radius": {"law": "uniform", "min": 3.0, "max": 5.0}},
@@ -121,7 +122,7 @@ def two_types(rate, mass, solid_fraction, seed=5):
                                 "radius": {"law": "power", "exponent": -3, "min": 0.6,
                                            "max": 1.2}}},
             "engine": {"max_steps": 20000, "radius_rate": rate, "radius_bound": 0.05,
-                       "radius_patience": 100}}
+                       "radius_patience": patience}}
 
 
 @pytest.mark.parametrize("mass, solid_fraction", [("area", 0.65), ("volume", 0.5)])
@@ -136,6 +137,7 @@ def test_radius_changes_keep_each_types_solid_volume(mass, solid_fraction):
     report = p.config["run"]["size_report"]
     changed = np.abs(p.radius / drawn - 1)
     assert changed.max() > 0.01  # the aid did act
+    assert p.config["run"]["stages"][-1]["radius_aid_steps"] > 0
     for t, name in enumerate(p.type_names):
         mine = p.type == t
         kept = np.sum(p.radius[mine] ** 3) / np.sum(drawn[mine] ** 3) - 1
@@ -149,3 +151,37 @@ def test_volume_warnings_name_the_type_that_lost_volume():
     report = {"grains": {"volume_change": -0.037}, "fines": {"volume_change": -0.004}}
     assert packing.engine.volume_warnings(report) == [
         "grains lost 3.7 % of its solid volume to radius changes"]
+
+
+def test_aid_waits_for_a_stall_of_the_converged_fraction():
+    """Stuck spheres shrink only once the stage's converged fraction has stalled for
+    ``radius_patience`` steps: a run without such a stall takes the trajectory of the run
+    without the aid, bit for bit, and says the aid never opened."""
+    cfg = two_types(1e-3, "area", 0.65, patience=100)
+    aided, plain = packing.run(cfg), packing.run(two_types(0.0, "area", 0.65))
+    assert aided.converged and aided.steps == plain.steps
+    assert np.array_equal(aided.center, plain.center)
+    assert np.array_equal(aided.radius, plain.radius)
+    assert aided.config["run"]["stages"][-1]["radius_aid_steps"] == 0
+    # with a shorter patience the same system stalls long enough to open it
+    opened = packing.run(two_types(1e-3, "area", 0.65, patience=20))
+    stage = opened.config["run"]["stages"][-1]
+    assert 0 < stage["radius_aid_steps"] < stage["steps"]
+    assert not np.array_equal(opened.radius, plain.radius)
+
+
+def test_cli_summary_line_says_how_long_the_aid_was_open(tmp_path):
+    import subprocess
+    import sys
+
+    import yaml
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(
+        {"packing": two_types(1e-3, "area", 0.65, patience=20)}))
+    proc = subprocess.run([sys.executable, "-m", "packing", str(tmp_path / "c.yaml"), "-o",
+                           str(tmp_path / "p.h5")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    p = packing.read(tmp_path / "p.h5")
+    open_steps = p.config["run"]["stages"][-1]["radius_aid_steps"]
+    summary = proc.stderr.strip().splitlines()[-1]
+    assert open_steps > 0
+    assert summary.endswith(f"; radius aid open {open_steps} of {p.steps} steps")
