@@ -306,8 +306,10 @@ def thickness_from_squared_radii(dist_sq, voxel_size, periodic, painter="auto") 
 
 
 #: A pointer lookup per ball row costs about this many voxel writes of the maximum painting
-#: (:func:`painter_for`; measured by ``benchmarks/analysis_thickness_painters.py``).
-ROW_COST = 40.0
+#: (:func:`painter_for`): the break-even of ``benchmarks/analysis_thickness_painters.py``
+#: on Boolean models, between 11.7 (the maximum painting 1.19× faster) and 17.4 (the
+#: descending one 1.17× faster).
+ROW_COST = 14.0
 
 
 def painter_for(radius_sq, n_voxels) -> str:
