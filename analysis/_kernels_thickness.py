@@ -349,6 +349,18 @@ def _ball_rows(present, isqrt, ny, nz):
     return shift, half, by_di, at
 
 
+@njit(cache=True, inline="always")
+def _capsule_end(centres, radius_sq, b, stop):
+    """The end of the run of centres from ``b`` (before ``stop``) that follow each other
+    along z with the same radius, painted together as one capsule."""
+    e = b + 1
+    while (e < stop and centres[e, 2] == centres[e - 1, 2] + 1
+           and radius_sq[e] == radius_sq[b] and centres[e, 1] == centres[b, 1]
+           and centres[e, 0] == centres[b, 0]):
+        e += 1
+    return e
+
+
 @njit(cache=True)
 def _paint_capsule(flat, shape, x0, x1, cx, cy, cz, cz1, r2, value, isqrt, rows, periodic):
     """Paint the balls centred at (cx, cy, cz..cz1), all of squared radius r2, on the
@@ -452,12 +464,7 @@ def paint_balls(shape, centres, radius_sq, scale, periodic, n_slabs):
             stop = np.searchsorted(centre_x, hi)
             b = start
             while b < stop:
-                # consecutive centres along z with the same radius: one capsule of runs
-                e = b + 1
-                while (e < stop and centres[e, 2] == centres[e - 1, 2] + 1
-                       and radius_sq[e] == radius_sq[b] and centres[e, 1] == centres[b, 1]
-                       and centres[e, 0] == centres[b, 0]):
-                    e += 1
+                e = _capsule_end(centres, radius_sq, b, stop)
                 r2 = np.int64(radius_sq[b])
                 _paint_capsule(flat, shape, x0, x1, np.int64(centres[b, 0]) + shift * nx,
                                np.int64(centres[b, 1]), np.int64(centres[b, 2]),
@@ -523,11 +530,7 @@ def paint_balls_descending(shape, centres, radius_sq, scale, periodic, n_slabs):
         n_shift = 1 if periodic[0] else 0
         b = 0
         while b < m:
-            e = b + 1
-            while (e < m and centres[e, 2] == centres[e - 1, 2] + 1
-                   and radius_sq[e] == radius_sq[b] and centres[e, 1] == centres[b, 1]
-                   and centres[e, 0] == centres[b, 0]):
-                e += 1
+            e = _capsule_end(centres, radius_sq, b, m)
             r2 = np.int64(radius_sq[b])
             reach = isqrt[r2 - 1]
             value = np.float32(np.sqrt(r2) * scale)
