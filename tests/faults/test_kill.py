@@ -41,6 +41,10 @@ def _lbm(tmp_path, max_steps, seed, n=16):
     if proc.poll() is not None:
         pytest.skip("the run finished before the kill (machine too fast for this size)")
     kill(proc)
+    if (out / "p.json").exists():  # killed after its atomic rename, while exiting
+        finished = json.loads((out / "p.json").read_text())
+        assert finished["k_lattice"] == k_straight["k_lattice"]
+        pytest.skip("the run wrote its result before the kill (machine too fast for this size)")
     _leftovers(out, "p.json")
     with h5py.File(ckpt, "r"):  # the checkpoint on disk is complete (written atomically)
         pass
