@@ -319,10 +319,17 @@ def painter_for(radius_sq, n_voxels) -> str:
     (:func:`analysis._kernels_thickness.paint_balls_descending`, a lookup per ball row,
     about Σ π r², each costing :data:`ROW_COST` writes, plus the pointers of every voxel;
     4 more bytes per voxel)."""
-    r2 = np.asarray(radius_sq, dtype=np.float64)
-    writes = float(np.sum(4.0 / 3.0 * np.pi * r2 ** 1.5))
-    lookups = float(np.sum(np.pi * r2)) + n_voxels / ROW_COST
+    writes, lookups = painting_costs(radius_sq, n_voxels)
     return "descending" if writes > ROW_COST * lookups else "maximum"
+
+
+def painting_costs(radius_sq, n_voxels) -> tuple[float, float]:
+    """The two painters' estimated work for ridge balls of squared radii ``radius_sq``:
+    voxel writes Σ 4/3 π r³ (maximum painting) and row lookups Σ π r² + ``n_voxels`` /
+    :data:`ROW_COST` (descending painting, its pointers included)."""
+    r2 = np.asarray(radius_sq, dtype=np.float64)
+    return (float(np.sum(4.0 / 3.0 * np.pi * r2 ** 1.5)),
+            float(np.sum(np.pi * r2)) + n_voxels / ROW_COST)
 
 
 def pore_size_distribution(pore, voxel_size=1.0, periodic=False, bins=50

@@ -10,8 +10,8 @@ local thickness is timed with each painter in alternation
 ``painter="descending"``: balls in decreasing radius with next-unpainted pointers; medians
 of ``--repeats`` after one untimed call of each; the distance transform and the ridge,
 the same for both, are in the times), checked equal, and set beside the two cost
-estimates of ``analysis.poresize.painter_for`` (writes Σ 4/3 π r³ and lookups Σ π r² +
-voxels / ROW_COST) and the painter it picks. Prints one JSON line per image and writes
+estimates of ``analysis.poresize.painting_costs`` (writes Σ 4/3 π r³ and lookups Σ π r²
++ voxels / ROW_COST) and the painter it picks. Prints one JSON line per image and writes
 benchmarks/out/analysis_thickness_painters.json.
 """
 from __future__ import annotations
@@ -60,6 +60,7 @@ def main() -> None:
                 fn()
                 times[key].append(time.perf_counter() - start)
         r2 = radius_sq.astype(np.float64)
+        writes, lookups = poresize.painting_costs(radius_sq, pore.size)
         entry = {
             "porosity": float(pore.mean()), "ridge_balls": int(radius_sq.size),
             "largest_ridge_radius": float(np.sqrt(r2.max())),
@@ -67,8 +68,7 @@ def main() -> None:
             "identical": bool(np.array_equal(outputs["maximum"], outputs["descending"])),
             "median_s": {key: statistics.median(v) for key, v in times.items()},
             "all_s": times,
-            "estimate_writes": float(np.sum(4 / 3 * np.pi * r2 ** 1.5)),
-            "estimate_lookups": float(np.sum(np.pi * r2)) + pore.size / poresize.ROW_COST,
+            "estimate_writes": writes, "estimate_lookups": lookups,
             "picked": poresize.painter_for(radius_sq, pore.size)}
         medians = entry["median_s"]
         entry["faster"] = min(medians, key=medians.get)
